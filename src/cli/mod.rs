@@ -1,0 +1,91 @@
+//! The command line: clap structs, the one-shot commands, and the mapping of errors to exit
+//! codes. The only module that prints.
+
+mod oneshot;
+
+use clap::{Parser, Subcommand};
+
+/// Exit codes (documented in the README).
+pub mod exit {
+    /// Success.
+    pub const OK: i32 = 0;
+    /// A failure while working (an I/O error, a numerical failure that ends a command).
+    pub const FAILURE: i32 = 1;
+    /// Bad usage or bad input: wrong flags, a file that is not a valid configuration or job.
+    pub const USAGE: i32 = 2;
+}
+
+/// An error with the exit code it deserves.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error("{0}")]
+    Usage(String),
+    #[error(transparent)]
+    Failure(#[from] anyhow::Error),
+}
+
+impl CliError {
+    pub fn code(&self) -> i32 {
+        match self {
+            CliError::Usage(_) => exit::USAGE,
+            CliError::Failure(_) => exit::FAILURE,
+        }
+    }
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "hydra-batch",
+    version,
+    about = "Maps the energy landscape of jammed granular packings with the hydra string method"
+)]
+pub struct Cli {
+    /// Log level: error, warn, info, debug or trace (logs go to stderr).
+    #[arg(long, global = true, default_value = "warn")]
+    pub log: String,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Minimise one configuration and classify the minimum; prints JSON.
+    Minimize(oneshot::MinimizeArgs),
+    /// Climb K strings from one minimum, verify and connect the saddles; prints JSON.
+    Saddles(oneshot::SaddlesArgs),
+}
+
+/// Parse, run, and return the exit code. Messages go to stderr, results to stdout.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { exit::USAGE } else { exit::OK };
+        }
+    };
+    init_tracing(&cli.log);
+    let result = match cli.command {
+        Command::Minimize(args) => oneshot::minimize(args),
+        Command::Saddles(args) => oneshot::saddles(args),
+    };
+    match result {
+        Ok(()) => exit::OK,
+        Err(e) => {
+            match &e {
+                CliError::Usage(m) => eprintln!("hydra-batch: error: {m}"),
+                CliError::Failure(err) => eprintln!("hydra-batch: error: {err:#}"),
+            }
+            e.code()
+        }
+    }
+}
+
+fn init_tracing(level: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_new(level)
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}

@@ -1,0 +1,314 @@
+//! `minimize` and `saddles`: one search by hand, no store, JSON on stdout.
+
+use super::CliError;
+use crate::config::{self, Configuration};
+use crate::explore::{
+    self, Connection, Method, MinimizeParams, MinimumState, Outcome, SearchParams, StringAttempt,
+};
+use crate::model::HertzDisks;
+use crate::numerics::jamming::Jamming;
+use anyhow::Context;
+use rayon::prelude::*;
+use serde_json::{json, Value};
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct MinimizeArgs {
+    /// Start from a uniformly random configuration of the paper's system (or of `--disks`).
+    #[arg(long, conflicts_with = "from", required_unless_present = "from")]
+    pub random: bool,
+    /// Seed of the random start.
+    #[arg(long, requires = "random")]
+    pub seed: Option<u64>,
+    /// Number of disks of a random start: the paper's size ratio and packing fraction (default 19,
+    /// the paper's system).
+    #[arg(long, requires = "random")]
+    pub disks: Option<usize>,
+    /// Start from a configuration file (`FILE` or `FILE#/json/pointer`).
+    #[arg(long, value_name = "FILE")]
+    pub from: Option<String>,
+    /// paper: explicit gradient descent, dt 0.1, to max force 1e-7; fast: FIRE 2.0 then a Newton
+    /// polish to max force near machine precision.
+    #[arg(long, value_enum, default_value_t = Method::Fast)]
+    pub method: Method,
+    /// Newton polish at the end (default: on for fast, off for paper).
+    #[arg(long)]
+    pub polish: Option<bool>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SaddlesArgs {
+    /// The minimum to climb from (`FILE` or `FILE#/json/pointer`), e.g. the output of `minimize`.
+    #[arg(long, value_name = "FILE")]
+    pub from: String,
+    /// Number of climbing strings.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    pub strings: u64,
+    /// Seed; string k uses a seed derived from (seed, 0, k).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Climbing parameter nu (> 1).
+    #[arg(long)]
+    pub nu: Option<f64>,
+    #[arg(long, value_enum, default_value_t = Method::Fast)]
+    pub method: Method,
+    /// Images of the climbing string (default 30 for paper, 16 for fast).
+    #[arg(long)]
+    pub images: Option<usize>,
+    /// Iteration cap of a climbing string (default 5e5).
+    #[arg(long)]
+    pub max_iter: Option<u64>,
+    /// Threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub threads: Option<u64>,
+    /// Leave the path images out of the output.
+    #[arg(long)]
+    pub no_paths: bool,
+}
+
+fn load(spec: &str) -> Result<Configuration, CliError> {
+    config::load(spec).map_err(|e| CliError::Usage(e.to_string()))
+}
+
+fn print(value: &Value) -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(value).context("cannot encode the result as JSON")?;
+    println!("{text}");
+    Ok(())
+}
+
+fn jamming_json(j: &Jamming) -> Value {
+    json!({
+        "label": j.label.as_str(),
+        "rattlers": j.rattler_indices(),
+        "contacts": j.contacts.iter().sum::<usize>(),
+        "min_nonrattler_eigenvalue": j.min_eigenvalue(),
+    })
+}
+
+/// A minimum as a configuration file plus its analysis.
+fn minimum_json(disks: &HertzDisks, m: &MinimumState) -> Value {
+    let mut v = json!({
+        "coords": m.coords,
+        "radii": disks.radii(),
+        "box": [disks.box_size().0, disks.box_size().1],
+        "energy": m.energy,
+        "max_force": m.max_force,
+    });
+    merge(&mut v, jamming_json(&m.jamming));
+    v
+}
+
+fn merge(into: &mut Value, from: Value) {
+    if let (Some(a), Value::Object(b)) = (into.as_object_mut(), from) {
+        a.extend(b);
+    }
+}
+
+pub fn minimize(args: MinimizeArgs) -> Result<(), CliError> {
+    let (disks, x0, seed) = if let Some(from) = &args.from {
+        let c = load(from)?;
+        (c.disks, c.coords, None)
+    } else {
+        let disks = match args.disks {
+            None => HertzDisks::paper(),
+            Some(n) if n >= 2 => HertzDisks::paper_like(n),
+            Some(n) => return Err(CliError::Usage(format!("--disks must be at least 2, got {n}"))),
+        };
+        let seed = args.seed.unwrap_or(1);
+        let x0 = explore::random_configuration(&disks, seed);
+        (disks, x0, Some(seed))
+    };
+    let mut p = MinimizeParams::for_method(args.method);
+    if let Some(polish) = args.polish {
+        p.polish = polish;
+    }
+    let t0 = Instant::now();
+    let m = explore::find_minimum(&disks, &x0, &p);
+    let state = explore::characterise(&disks, &m.x);
+    let mut out = minimum_json(&disks, &state);
+    merge(
+        &mut out,
+        json!({
+            "method": args.method,
+            "seed": seed,
+            "converged": m.converged,
+            "iterations": m.iterations,
+            "force_evals": m.force_evals,
+            "hessian_evals": m.hessian_evals,
+            "seconds": t0.elapsed().as_secs_f64(),
+        }),
+    );
+    print(&out)?;
+    if !m.converged || !m.energy.is_finite() {
+        return Err(CliError::Failure(anyhow::anyhow!(
+            "the minimisation did not converge (max force {:e} after {} iterations)",
+            m.max_force,
+            m.iterations
+        )));
+    }
+    Ok(())
+}
+
+fn attempt_json(a: &StringAttempt, duplicate_of: Option<usize>, saddle_id: Option<usize>) -> Value {
+    json!({
+        "string": a.string,
+        "seed": a.seed,
+        "kick_disk": a.kick_disk,
+        "kick_theta": a.kick_theta,
+        "outcome": a.outcome.as_str(),
+        "iterations": a.iterations,
+        "force_evals": a.force_evals,
+        "hessian_evals": a.hessian_evals,
+        "truncations": a.truncations,
+        "seconds": a.seconds,
+        "index_reference": a.index_reference,
+        "index": a.saddle.as_ref().map(|s| s.index),
+        "saddle_energy": a.saddle.as_ref().map(|s| s.energy),
+        "saddle": saddle_id,
+        "duplicate_of_string": duplicate_of,
+    })
+}
+
+/// Most results above this max force are not minima: `saddles` refuses them.
+const START_MAX_FORCE: f64 = 1e-5;
+
+pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
+    let c = load(&args.from)?;
+    let mut p = SearchParams::for_method(args.method);
+    if let Some(nu) = args.nu {
+        if !(nu.is_finite() && nu > 1.0) {
+            return Err(CliError::Usage(format!(
+                "--nu must be a number above 1, got {nu}"
+            )));
+        }
+        p.climb.nu = nu;
+    }
+    if let Some(images) = args.images {
+        if images < 3 {
+            return Err(CliError::Usage(format!(
+                "--images must be at least 3, got {images}"
+            )));
+        }
+        p.climb.images = images;
+    }
+    if let Some(m) = args.max_iter {
+        p.climb.max_iter = m;
+    }
+    let disks = &c.disks;
+    let start = explore::characterise(disks, &c.coords);
+    if start.max_force > START_MAX_FORCE {
+        return Err(CliError::Usage(format!(
+            "{}: not a minimum (max force {:.3e} > {START_MAX_FORCE:e}); run `hydra-batch minimize --from` on it first",
+            args.from, start.max_force
+        )));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0) as usize)
+        .build()
+        .context("cannot start the thread pool")?;
+    let t0 = Instant::now();
+    let attempts: Vec<StringAttempt> = pool.install(|| {
+        (0..args.strings)
+            .into_par_iter()
+            .map(|k| explore::run_string(disks, &start, &p, k, explore::string_seed(args.seed, 0, k)))
+            .collect()
+    });
+    // Unique saddles, in string order, by the identity rule (with the saddles' own rattlers).
+    let mut unique: Vec<usize> = Vec::new();
+    let mut owner: Vec<Option<usize>> = vec![None; attempts.len()];
+    for (k, a) in attempts.iter().enumerate() {
+        if a.outcome != Outcome::Saddle {
+            continue;
+        }
+        let s = a.saddle.as_ref().expect("a saddle outcome has a saddle");
+        let found = unique.iter().position(|&u| {
+            let t = attempts[u].saddle.as_ref().expect("saddle");
+            p.identity.same(&s.coords, &s.rattlers, &t.coords, &t.rattlers)
+        });
+        match found {
+            Some(id) => owner[k] = Some(id),
+            None => {
+                owner[k] = Some(unique.len());
+                unique.push(k);
+            }
+        }
+    }
+    let connections: Vec<Option<Connection>> = pool.install(|| {
+        unique
+            .par_iter()
+            .map(|&k| explore::connect(disks, &start, &attempts[k], &p))
+            .collect()
+    });
+    let mut counts = serde_json::Map::new();
+    for o in Outcome::ALL {
+        counts.insert(
+            o.as_str().into(),
+            json!(attempts.iter().filter(|a| a.outcome == o).count()),
+        );
+    }
+    let saddles: Vec<Value> = unique
+        .iter()
+        .zip(&connections)
+        .enumerate()
+        .map(|(id, (&k, conn))| {
+            let s = attempts[k].saddle.as_ref().expect("saddle");
+            let found_by: Vec<u64> = (0..attempts.len()).filter(|&j| owner[j] == Some(id)).map(|j| attempts[j].string).collect();
+            let mut v = json!({
+                "id": id,
+                "found_by_strings": found_by,
+                "coords": s.coords,
+                "radii": disks.radii(),
+                "box": [disks.box_size().0, disks.box_size().1],
+                "energy": s.energy,
+                "max_force": s.max_force,
+                "index": s.index,
+                "negative_eigenvalue": s.lowest_eigenvalues.first(),
+                "lowest_eigenvalues": s.lowest_eigenvalues,
+                "rattlers": (0..s.rattlers.len()).filter(|&i| s.rattlers[i]).collect::<Vec<_>>(),
+                "barrier_forward": s.energy - start.energy,
+            });
+            if let Some(c) = conn {
+                let mut far = minimum_json(disks, &c.far);
+                merge(&mut far, json!({ "converged": c.far_converged }));
+                merge(
+                    &mut v,
+                    json!({
+                        "far_minimum": far,
+                        "far_is_start": p.identity.same(&c.far.coords, &c.far.jamming.rattlers, &start.coords, &start.jamming.rattlers),
+                        "barrier_backward": s.energy - c.far.energy,
+                        "near_is_start": c.near_is_start,
+                        "near_minimum_energy": c.near.energy,
+                        "one_transition_cuts": c.one_transition_cuts,
+                        "descent_iterations": c.iterations,
+                        "descent_force_evals": c.force_evals,
+                        "descent_seconds": c.seconds,
+                        "path_energies": c.path_energies,
+                    }),
+                );
+                if !args.no_paths {
+                    merge(&mut v, json!({ "path": c.path }));
+                }
+            }
+            v
+        })
+        .collect();
+    let total_evals: u64 = attempts.iter().map(|a| a.force_evals).sum::<u64>()
+        + connections.iter().flatten().map(|c| c.force_evals).sum::<u64>();
+    let start_json = minimum_json(disks, &start);
+    let out = json!({
+        "method": args.method,
+        "seed": args.seed,
+        "strings": args.strings,
+        "params": p,
+        "start": start_json,
+        "outcome_counts": counts,
+        "attempts": attempts.iter().enumerate().map(|(k, a)| {
+            let dup = owner[k].and_then(|id| (unique[id] != k).then(|| attempts[unique[id]].string as usize));
+            attempt_json(a, dup, owner[k])
+        }).collect::<Vec<_>>(),
+        "saddles": saddles,
+        "force_evals": total_evals,
+        "seconds": t0.elapsed().as_secs_f64(),
+    });
+    print(&out)
+}

@@ -1,0 +1,132 @@
+//! Configuration files: `{"coords": [x0, y0, x1, y1, ...]}` with optional `"radii"` and
+//! `"box": [lx, ly]`, validated before any numerics sees them.
+//!
+//! Outputs of `minimize` and `saddles` are configuration files too (extra keys are ignored), and a
+//! path may end in `#/json/pointer` to pick a nested configuration, such as
+//! `out.json#/saddles/0/far_minimum`.
+
+use crate::model::{HertzDisks, Landscape, StateError, SystemError};
+use std::path::Path;
+
+/// What is wrong with a configuration file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not valid JSON: {message}")]
+    Json { path: String, message: String },
+    #[error("{path}: no value at JSON pointer {pointer}")]
+    Pointer { path: String, pointer: String },
+    #[error("{path}: {message}")]
+    Shape { path: String, message: String },
+    #[error("{path}: {source}")]
+    System {
+        path: String,
+        #[source]
+        source: SystemError,
+    },
+    #[error("{path}: {source}")]
+    State {
+        path: String,
+        #[source]
+        source: StateError,
+    },
+}
+
+#[derive(serde::Deserialize)]
+struct ConfigFile {
+    coords: Vec<f64>,
+    radii: Option<Vec<f64>>,
+    #[serde(rename = "box")]
+    box_size: Option<[f64; 2]>,
+}
+
+/// A validated configuration: the system and a state of it.
+#[derive(Debug, Clone)]
+pub struct Configuration {
+    pub disks: HertzDisks,
+    pub coords: Vec<f64>,
+}
+
+/// Read `FILE` or `FILE#/pointer`, build the system (the paper's unless radii are given) and
+/// check the state: right length, finite, every centre inside the box.
+pub fn load(spec: &str) -> Result<Configuration, ConfigError> {
+    let (file, pointer) = match spec.split_once('#') {
+        Some((f, p)) => (f, Some(p)),
+        None => (spec, None),
+    };
+    let text = std::fs::read_to_string(Path::new(file)).map_err(|source| ConfigError::Io {
+        path: file.to_string(),
+        source,
+    })?;
+    parse(&text, file, pointer)
+}
+
+/// [`load`] on text already read; `path` names it in messages.
+pub fn parse(text: &str, path: &str, pointer: Option<&str>) -> Result<Configuration, ConfigError> {
+    let json_err = |e: serde_json::Error| ConfigError::Json {
+        path: path.to_string(),
+        message: e.to_string(),
+    };
+    let mut value: serde_json::Value = serde_json::from_str(text).map_err(json_err)?;
+    if let Some(p) = pointer {
+        value = value.pointer(p).cloned().ok_or_else(|| ConfigError::Pointer {
+            path: path.to_string(),
+            pointer: p.to_string(),
+        })?;
+    }
+    let shape = |message: String| ConfigError::Shape {
+        path: path.to_string(),
+        message,
+    };
+    if !value.is_object() {
+        return Err(shape("expected a JSON object with a \"coords\" array".into()));
+    }
+    if let Some(coords) = value.get("coords").and_then(|c| c.as_array()) {
+        if let Some(k) = coords.iter().position(|v| !v.is_number()) {
+            return Err(shape(format!(
+                "coords[{k}] is {} (expected a finite number)",
+                coords[k]
+            )));
+        }
+    }
+    let file: ConfigFile = serde_json::from_value(value).map_err(|e| shape(e.to_string()))?;
+    let system = |source| ConfigError::System {
+        path: path.to_string(),
+        source,
+    };
+    let disks = match file.radii {
+        Some(radii) => {
+            let [lx, ly] = file.box_size.unwrap_or([1.0, 1.0]);
+            HertzDisks::new(radii, lx, ly, 1.0).map_err(system)?
+        }
+        None => match file.box_size {
+            Some([lx, ly]) => {
+                HertzDisks::new(HertzDisks::paper().radii().to_vec(), lx, ly, 1.0).map_err(system)?
+            }
+            None => HertzDisks::paper(),
+        },
+    };
+    if file.coords.len() != disks.dim() {
+        return Err(shape(format!(
+            "coords has {} numbers but the system of {} disks needs {} (x0, y0, x1, y1, ...)",
+            file.coords.len(),
+            disks.n(),
+            disks.dim()
+        )));
+    }
+    disks
+        .check_state(&file.coords)
+        .map_err(|source| ConfigError::State {
+            path: path.to_string(),
+            source,
+        })?;
+    Ok(Configuration {
+        disks,
+        coords: file.coords,
+    })
+}

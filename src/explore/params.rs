@@ -1,0 +1,172 @@
+//! Every parameter of the method, with the paper's values and the fast mode's.
+
+use crate::numerics::identity::Identity;
+use crate::numerics::saddle::RefineParams;
+use crate::numerics::string::ClimbParams;
+
+/// Which variant of the method.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper's method: explicit Euler everywhere, 30-image climbing strings converged to the
+    /// paper's tolerance, 60-image relaxed strings for the descent.
+    Paper,
+    /// Fewer images, a Newton-type hand-off once the climbing image has index 1, a single
+    /// gradient-flow descent per side with a Newton polish.
+    #[default]
+    Fast,
+}
+
+/// How to minimise from an arbitrary configuration.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MinimizeParams {
+    pub method: Method,
+    /// Step of explicit Euler (paper: 0.1), the initial step of FIRE.
+    pub dt: f64,
+    /// Stop when every force component is below this (paper: 1e-7).
+    pub ftol: f64,
+    pub max_iter: u64,
+    /// End with a Newton polish to a max force near machine precision.
+    pub polish: bool,
+}
+
+impl MinimizeParams {
+    pub fn for_method(method: Method) -> Self {
+        Self {
+            method,
+            dt: 0.1,
+            ftol: 1e-7,
+            max_iter: 2_000_000,
+            polish: method == Method::Fast,
+        }
+    }
+}
+
+/// When a climbing string hands its climbing image to the saddle refinement (fast mode).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandOff {
+    /// Test every this many iterations.
+    pub every: u64,
+    /// Only when the climbing image's largest force component is below this.
+    pub max_force: f64,
+    /// Eigenvalues below `-negative_tol` count as negative in the test.
+    pub negative_tol: f64,
+    /// And the unstable mode's overlap `|v . tau|` with the string's tangent is at least this
+    /// (without it, the hand-off lands on index-2 and index-3 points: model.md section 8).
+    pub min_overlap: f64,
+    /// The refined saddle may be at most this far (largest disk displacement) from the climbing
+    /// image handed off.
+    pub max_move: f64,
+}
+
+/// The descent from a saddle to the minima on both sides (model.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DescentParams {
+    /// Push past the saddle (reference code: 0.01).
+    pub push: f64,
+    /// Images of the relaxed string (paper mode; twice the climbing images: 60).
+    pub images: usize,
+    pub dt: f64,
+    /// Stop when the largest coordinate change in one step is below this (paper: 1e-7).
+    pub step_tol: f64,
+    /// Step cap (paper: 1e5).
+    pub max_iter: u64,
+    /// Cuts at a second maximum before giving up on the one-transition check.
+    pub max_cuts: u64,
+    /// Polish the far minimum with Newton (and hand over from gradient descent once the max
+    /// force is below `handoff_force`).
+    pub polish: bool,
+    pub handoff_force: f64,
+    /// A polished minimum counts as converged below this max force.
+    pub polish_accept: f64,
+}
+
+/// Every parameter of a search from one minimum.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchParams {
+    pub method: Method,
+    pub climb: ClimbParams,
+    /// Size of the kick of one disk that starts a string (paper: 0.04).
+    pub kick: f64,
+    /// Kick any disk (the paper) or only non-rattlers of the minimum (a kicked rattler moves
+    /// nothing and the string ends at once at an index-0 point).
+    pub kick_rattlers: bool,
+    pub hand_off: Option<HandOff>,
+    pub refine: RefineParams,
+    /// At a refined saddle (max force below `refine.accept`), eigenvalues below `-negative_tol`
+    /// are negative. The residual tangential mode of a rattler is about `-f/r`, below 1e-11 at such
+    /// a point, while the unstable modes of real saddles are -1e-4 to -1e-2 (reference case);
+    /// 1e-8 sits between them with three orders of magnitude to spare on either side.
+    pub negative_tol: f64,
+    /// The reference code's rule at the unrefined climbing image (1e-12), recorded alongside.
+    pub reference_negative_tol: f64,
+    pub identity: Identity,
+    pub descent: DescentParams,
+}
+
+impl SearchParams {
+    /// The paper's method and values.
+    pub fn paper() -> Self {
+        Self {
+            method: Method::Paper,
+            climb: ClimbParams::default(),
+            kick: 0.04,
+            kick_rattlers: true,
+            hand_off: None,
+            refine: RefineParams::default(),
+            negative_tol: 1e-8,
+            reference_negative_tol: 1e-12,
+            identity: Identity::default(),
+            descent: DescentParams {
+                push: 0.01,
+                images: 60,
+                dt: 0.1,
+                step_tol: 1e-7,
+                max_iter: 100_000,
+                max_cuts: 5,
+                polish: false,
+                handoff_force: 1e-6,
+                polish_accept: 1e-12,
+            },
+        }
+    }
+
+    /// The fast method: 16 images, hand-off to P-RFO at index 1, single descents with polish.
+    pub fn fast() -> Self {
+        let paper = Self::paper();
+        Self {
+            method: Method::Fast,
+            climb: ClimbParams {
+                images: 16,
+                ..paper.climb
+            },
+            kick_rattlers: false,
+            hand_off: Some(HandOff {
+                every: 10,
+                max_force: 1e-4,
+                negative_tol: 1e-6,
+                min_overlap: 0.5,
+                max_move: 0.1,
+            }),
+            descent: DescentParams {
+                images: 32,
+                polish: true,
+                ..paper.descent
+            },
+            ..paper
+        }
+    }
+
+    pub fn for_method(method: Method) -> Self {
+        match method {
+            Method::Paper => Self::paper(),
+            Method::Fast => Self::fast(),
+        }
+    }
+}

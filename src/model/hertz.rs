@@ -1,0 +1,433 @@
+//! Frictionless Hertzian disks in a rectangular box with soft walls (paper section 2, model.md
+//! section 1).
+
+use super::{Landscape, StateError};
+use nalgebra::DMatrix;
+
+/// Radius of the paper's 8 large disks.
+pub const PAPER_LARGE_RADIUS: f64 = 0.1313;
+/// Radius of the paper's 11 small disks.
+pub const PAPER_SMALL_RADIUS: f64 = 0.0940;
+
+/// Centres closer than this are treated as coincident: the pair force then points along +x for
+/// the lower-indexed disk (a documented, deterministic choice; the true gradient is undefined at
+/// distance 0) and the Hessian keeps only its normal part, because the tangential part
+/// `f/r` has no limit.
+const COINCIDENT: f64 = 1e-150;
+
+/// Above this many disks the pair search uses a cell list (cost linear in N); below it the plain
+/// all-pairs loop is faster.
+const CELL_LIST_MIN_DISKS: usize = 96;
+
+/// The contacts of a configuration.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Contacts {
+    /// Overlapping pairs `(i, j)`, `i < j`, sorted.
+    pub pairs: Vec<(usize, usize)>,
+    /// Disks touching a wall, by disk.
+    pub walls: Vec<(usize, Wall)>,
+}
+
+/// One of the four walls of the box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wall {
+    Left,
+    Right,
+    Bottom,
+    Top,
+}
+
+/// N disks with radii `R_i` in the box `[0, Lx] x [0, Ly]`, coordinates `[x0, y0, x1, y1, ...]`.
+///
+/// With overlap `delta_ij = R_i + R_j - |x_i - x_j|` (a contact when positive) and wall overlaps
+/// `w = R_i - x_i`, `R_i - (Lx - x_i)`, `R_i - y_i`, `R_i - (Ly - y_i)`:
+///
+/// ```text
+/// E = sum_{i<j, delta_ij > 0} (4/9) kappa delta_ij^(9/4)  +  sum_{walls, w > 0} (kappa/2) w^2
+/// ```
+///
+/// Each unordered pair is counted once (the paper's eqn 4 counts it twice and has a sign slip;
+/// its dynamics, eqn 6, are the gradient of the energy above). The force on disk i from j is
+/// `kappa delta^(5/4) (x_i - x_j)/|x_i - x_j|` (repulsive, eqn 2 with its sign corrected), a wall
+/// pushes with `kappa w` into the box (eqn 3).
+///
+/// Powers use `delta^(1/4) = sqrt(sqrt(delta))`: correctly rounded operations only, so results are
+/// bit-identical on every machine, and about four times cheaper than `powf`.
+///
+/// ```
+/// use hydra_batch::model::{HertzDisks, Landscape};
+/// let disks = HertzDisks::new(vec![0.5, 0.5], 1.0, 1.0, 1.0).unwrap();
+/// // Two disks of radius 0.5 at distance 0.1 (overlap 0.9), each 0.05 into a side wall; the top
+/// // and bottom walls just touch (overlap 0) and add nothing.
+/// let e = disks.energy(&[0.45, 0.5, 0.55, 0.5]);
+/// let expected = 4.0 / 9.0 * 0.9_f64.powf(2.25) + 2.0 * 0.5 * 0.05_f64.powi(2);
+/// assert!((e - expected).abs() < 1e-15);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct HertzDisks {
+    radii: Vec<f64>,
+    lx: f64,
+    ly: f64,
+    kappa: f64,
+    max_radius: f64,
+}
+
+/// What went wrong building a [`HertzDisks`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SystemError {
+    #[error("a system needs at least one disk")]
+    NoDisks,
+    #[error("radius {index} must be finite and positive, got {value}")]
+    BadRadius { index: usize, value: f64 },
+    #[error("box side {name} must be finite and positive, got {value}")]
+    BadBox { name: &'static str, value: f64 },
+    #[error("kappa must be finite and positive, got {0}")]
+    BadKappa(f64),
+    #[error("disk {index} of radius {radius} does not fit in a {lx} x {ly} box")]
+    DoesNotFit {
+        index: usize,
+        radius: f64,
+        lx: f64,
+        ly: f64,
+    },
+}
+
+impl HertzDisks {
+    /// A system with the given radii, box sides and stiffness, validated.
+    pub fn new(radii: Vec<f64>, lx: f64, ly: f64, kappa: f64) -> Result<Self, SystemError> {
+        if radii.is_empty() {
+            return Err(SystemError::NoDisks);
+        }
+        for (index, &value) in radii.iter().enumerate() {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SystemError::BadRadius { index, value });
+            }
+        }
+        for (name, value) in [("lx", lx), ("ly", ly)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SystemError::BadBox { name, value });
+            }
+        }
+        if !(kappa.is_finite() && kappa > 0.0) {
+            return Err(SystemError::BadKappa(kappa));
+        }
+        if let Some((index, &radius)) = radii
+            .iter()
+            .enumerate()
+            .find(|(_, &r)| 2.0 * r > lx || 2.0 * r > ly)
+        {
+            return Err(SystemError::DoesNotFit {
+                index,
+                radius,
+                lx,
+                ly,
+            });
+        }
+        let max_radius = radii.iter().cloned().fold(0.0, f64::max);
+        Ok(Self {
+            radii,
+            lx,
+            ly,
+            kappa,
+            max_radius,
+        })
+    }
+
+    /// The paper's system: 8 large disks (radius 0.1313) then 11 small (0.0940) in the unit box,
+    /// kappa = 1.
+    pub fn paper() -> Self {
+        Self::bidisperse(8, 11, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS, 1.0)
+    }
+
+    /// `n_large` disks of radius `r_large` then `n_small` of radius `r_small` in a square box of
+    /// side `side`, kappa = 1. Used to scale the paper's system up at the same size ratio.
+    pub fn bidisperse(n_large: usize, n_small: usize, r_large: f64, r_small: f64, side: f64) -> Self {
+        let mut radii = vec![r_large; n_large];
+        radii.extend(std::iter::repeat_n(r_small, n_small));
+        Self::new(radii, side, side, 1.0).expect("valid bidisperse system")
+    }
+
+    /// The paper's size ratio and packing fraction (`sum pi R^2 / area` of the 19-disk system,
+    /// about 0.74) for `n` disks, 8/19 of them large, in a square box scaled to keep that fraction.
+    pub fn paper_like(n: usize) -> Self {
+        let n_large = ((n as f64) * 8.0 / 19.0).round() as usize;
+        let n_small = n - n_large;
+        let area_paper = 8.0 * PAPER_LARGE_RADIUS.powi(2) + 11.0 * PAPER_SMALL_RADIUS.powi(2);
+        let area = n_large as f64 * PAPER_LARGE_RADIUS.powi(2) + n_small as f64 * PAPER_SMALL_RADIUS.powi(2);
+        let side = (area / area_paper).sqrt();
+        Self::bidisperse(n_large, n_small, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS, side)
+    }
+
+    pub fn n(&self) -> usize {
+        self.radii.len()
+    }
+    pub fn radii(&self) -> &[f64] {
+        &self.radii
+    }
+    pub fn box_size(&self) -> (f64, f64) {
+        (self.lx, self.ly)
+    }
+    pub fn kappa(&self) -> f64 {
+        self.kappa
+    }
+
+    /// The system made of the disks `keep` only (in that order), as used to take the Hessian of a
+    /// packing with its rattlers deleted.
+    pub fn subsystem(&self, keep: &[usize]) -> Self {
+        let radii: Vec<f64> = keep.iter().map(|&i| self.radii[i]).collect();
+        let max_radius = radii.iter().cloned().fold(0.0, f64::max);
+        Self {
+            radii,
+            max_radius,
+            ..self.clone()
+        }
+    }
+
+    /// Calls `visit(i, j, dx, dy, r2, s)` for every overlapping pair `i < j` (with
+    /// `dx = x_i - x_j`, `r2 = dx^2 + dy^2 < s^2`, `s = R_i + R_j`). The one pair search used by
+    /// energy, gradient, Hessian and contacts.
+    #[inline]
+    fn for_each_overlap(&self, x: &[f64], mut visit: impl FnMut(usize, usize, f64, f64, f64, f64)) {
+        let n = self.radii.len();
+        if n < CELL_LIST_MIN_DISKS {
+            for i in 0..n {
+                let (xi, yi, ri) = (x[2 * i], x[2 * i + 1], self.radii[i]);
+                for j in (i + 1)..n {
+                    let dx = xi - x[2 * j];
+                    let dy = yi - x[2 * j + 1];
+                    let s = ri + self.radii[j];
+                    let r2 = dx * dx + dy * dy;
+                    if r2 < s * s {
+                        visit(i, j, dx, dy, r2, s);
+                    }
+                }
+            }
+        } else {
+            self.for_each_overlap_cells(x, visit);
+        }
+    }
+
+    /// Cell-list pair search: cells of side at least `2 max R`, so overlapping disks sit in the
+    /// same or adjacent cells. Disks outside the box are clamped into the border cells, which keeps
+    /// the search exact (clamping never separates two cells by more than one).
+    fn for_each_overlap_cells(&self, x: &[f64], mut visit: impl FnMut(usize, usize, f64, f64, f64, f64)) {
+        let n = self.radii.len();
+        let cell = 2.0 * self.max_radius;
+        let ncx = ((self.lx / cell).floor() as usize).max(1);
+        let ncy = ((self.ly / cell).floor() as usize).max(1);
+        let (wx, wy) = (self.lx / ncx as f64, self.ly / ncy as f64);
+        let cell_of = |i: usize| -> usize {
+            // `as usize` saturates: negative and NaN go to 0, huge values to the last cell.
+            let cx = ((x[2 * i] / wx).floor().max(0.0) as usize).min(ncx - 1);
+            let cy = ((x[2 * i + 1] / wy).floor().max(0.0) as usize).min(ncy - 1);
+            cy * ncx + cx
+        };
+        // Counting sort of disks by cell: `start[c]..start[c+1]` indexes `order`.
+        let mut start = vec![0usize; ncx * ncy + 1];
+        let cells: Vec<usize> = (0..n).map(cell_of).collect();
+        for &c in &cells {
+            start[c + 1] += 1;
+        }
+        for c in 0..ncx * ncy {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0usize; n];
+        for (i, &c) in cells.iter().enumerate() {
+            order[fill[c]] = i;
+            fill[c] += 1;
+        }
+        let mut pair = |i: usize, j: usize| {
+            let (a, b) = if i < j { (i, j) } else { (j, i) };
+            let dx = x[2 * a] - x[2 * b];
+            let dy = x[2 * a + 1] - x[2 * b + 1];
+            let s = self.radii[a] + self.radii[b];
+            let r2 = dx * dx + dy * dy;
+            if r2 < s * s {
+                visit(a, b, dx, dy, r2, s);
+            }
+        };
+        for cy in 0..ncy {
+            for cx in 0..ncx {
+                let c = cy * ncx + cx;
+                let here = &order[start[c]..start[c + 1]];
+                for (k, &i) in here.iter().enumerate() {
+                    for &j in &here[k + 1..] {
+                        pair(i, j);
+                    }
+                }
+                // Half stencil: east, north-west, north, north-east.
+                let neighbours = [
+                    (cx + 1 < ncx).then(|| c + 1),
+                    (cy + 1 < ncy && cx > 0).then(|| c + ncx - 1),
+                    (cy + 1 < ncy).then(|| c + ncx),
+                    (cy + 1 < ncy && cx + 1 < ncx).then(|| c + ncx + 1),
+                ];
+                for d in neighbours.into_iter().flatten() {
+                    for &i in here {
+                        for &j in &order[start[d]..start[d + 1]] {
+                            pair(i, j);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `visit(i, axis, sign, w)` for every wall contact: `w > 0` is the overlap, `axis` 0
+    /// for x and 1 for y, `sign` -1 for the left/bottom wall (its force pushes towards +) and +1
+    /// for the right/top wall.
+    #[inline]
+    fn for_each_wall(&self, x: &[f64], mut visit: impl FnMut(usize, usize, f64, f64)) {
+        for (i, &r) in self.radii.iter().enumerate() {
+            for (axis, side) in [(0, self.lx), (1, self.ly)] {
+                let q = x[2 * i + axis];
+                let low = r - q;
+                if low > 0.0 {
+                    visit(i, axis, -1.0, low);
+                }
+                let high = r - (side - q);
+                if high > 0.0 {
+                    visit(i, axis, 1.0, high);
+                }
+            }
+        }
+    }
+
+    /// Every contact: overlapping pairs `(i, j)` with `i < j`, and wall contacts.
+    pub fn contacts(&self, x: &[f64]) -> Contacts {
+        let mut pairs = Vec::new();
+        self.for_each_overlap(x, |i, j, _, _, _, _| pairs.push((i, j)));
+        pairs.sort_unstable();
+        let mut walls = Vec::new();
+        self.for_each_wall(x, |i, axis, sign, _| {
+            let wall = match (axis, sign < 0.0) {
+                (0, true) => Wall::Left,
+                (0, false) => Wall::Right,
+                (_, true) => Wall::Bottom,
+                (_, false) => Wall::Top,
+            };
+            walls.push((i, wall));
+        });
+        Contacts { pairs, walls }
+    }
+
+    /// Unit vector from j to i and the distance, with the coincident-centre convention.
+    #[inline]
+    fn direction(dx: f64, dy: f64, r2: f64) -> (f64, f64, f64) {
+        let r = r2.sqrt();
+        if r > COINCIDENT {
+            (dx / r, dy / r, r)
+        } else {
+            (1.0, 0.0, 0.0)
+        }
+    }
+}
+
+/// `delta^(1/4)` by two square roots (correctly rounded, cheap).
+#[inline]
+fn quarter(delta: f64) -> f64 {
+    delta.sqrt().sqrt()
+}
+
+impl Landscape for HertzDisks {
+    fn dim(&self) -> usize {
+        2 * self.radii.len()
+    }
+
+    fn particles(&self) -> usize {
+        self.radii.len()
+    }
+
+    fn energy(&self, x: &[f64]) -> f64 {
+        let mut pair = 0.0;
+        self.for_each_overlap(x, |_, _, _, _, r2, s| {
+            let delta = s - r2.sqrt();
+            pair += delta * delta * quarter(delta);
+        });
+        let mut wall = 0.0;
+        self.for_each_wall(x, |_, _, _, w| wall += w * w);
+        self.kappa * (4.0 / 9.0 * pair + 0.5 * wall)
+    }
+
+    fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let k = self.kappa;
+        let mut pair = 0.0;
+        self.for_each_overlap(x, |i, j, dx, dy, r2, s| {
+            let (ux, uy, r) = Self::direction(dx, dy, r2);
+            let delta = s - r;
+            let q = quarter(delta);
+            pair += delta * delta * q;
+            let f = k * delta * q; // magnitude of the repulsion, kappa delta^(5/4)
+            grad[2 * i] -= f * ux;
+            grad[2 * i + 1] -= f * uy;
+            grad[2 * j] += f * ux;
+            grad[2 * j + 1] += f * uy;
+        });
+        let mut wall = 0.0;
+        self.for_each_wall(x, |i, axis, sign, w| {
+            wall += w * w;
+            grad[2 * i + axis] += sign * k * w;
+        });
+        k * (4.0 / 9.0 * pair + 0.5 * wall)
+    }
+
+    /// Pair blocks `+-(k_n u u^T - (f/r)(I - u u^T))` with `k_n = (5/4) kappa delta^(1/4)` and
+    /// `f = kappa delta^(5/4)`; each wall contact adds `kappa` on its diagonal entry.
+    fn hessian(&self, x: &[f64]) -> DMatrix<f64> {
+        let d = self.dim();
+        let mut h = DMatrix::zeros(d, d);
+        let k = self.kappa;
+        self.for_each_overlap(x, |i, j, dx, dy, r2, s| {
+            let (ux, uy, r) = Self::direction(dx, dy, r2);
+            let delta = s - r;
+            let q = quarter(delta);
+            let kn = 1.25 * k * q;
+            let t = if r > COINCIDENT { k * delta * q / r } else { 0.0 };
+            let b = [
+                [kn * ux * ux - t * (1.0 - ux * ux), (kn + t) * ux * uy],
+                [(kn + t) * ux * uy, kn * uy * uy - t * (1.0 - uy * uy)],
+            ];
+            for a in 0..2 {
+                for c in 0..2 {
+                    h[(2 * i + a, 2 * i + c)] += b[a][c];
+                    h[(2 * j + a, 2 * j + c)] += b[a][c];
+                    h[(2 * i + a, 2 * j + c)] -= b[a][c];
+                    h[(2 * j + a, 2 * i + c)] -= b[a][c];
+                }
+            }
+        });
+        self.for_each_wall(x, |i, axis, _, _| h[(2 * i + axis, 2 * i + axis)] += k);
+        h
+    }
+
+    fn check_state(&self, x: &[f64]) -> Result<(), StateError> {
+        if x.len() != self.dim() {
+            return Err(StateError::WrongLength {
+                expected: self.dim(),
+                got: x.len(),
+            });
+        }
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(StateError::NotFinite {
+                index,
+                value: x[index],
+            });
+        }
+        for disk in 0..self.n() {
+            let (px, py) = (x[2 * disk], x[2 * disk + 1]);
+            if !(0.0..=self.lx).contains(&px) || !(0.0..=self.ly).contains(&py) {
+                return Err(StateError::OutsideBox {
+                    disk,
+                    x: px,
+                    y: py,
+                    lx: self.lx,
+                    ly: self.ly,
+                });
+            }
+        }
+        Ok(())
+    }
+}

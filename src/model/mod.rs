@@ -1,0 +1,78 @@
+//! Energy landscapes: the one place that knows a formula for an energy.
+//!
+//! Everything above this module (minimisers, strings, the explorer) sees a landscape only through
+//! the [`Landscape`] trait: energy, gradient and analytic Hessian of one coordinate vector. No IO,
+//! no threads, no allocation in the hot path of [`Landscape::energy_gradient`].
+
+mod hertz;
+mod muller_brown;
+
+pub use hertz::{Contacts, HertzDisks, SystemError, Wall, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS};
+pub use muller_brown::MullerBrown;
+
+use nalgebra::DMatrix;
+
+/// Why a coordinate vector is not a state of a landscape.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StateError {
+    #[error("expected {expected} coordinates, got {got}")]
+    WrongLength { expected: usize, got: usize },
+    #[error("coordinate {index} is not finite ({value})")]
+    NotFinite { index: usize, value: f64 },
+    #[error("disk {disk} at ({x}, {y}) is outside the box [0, {lx}] x [0, {ly}]")]
+    OutsideBox {
+        disk: usize,
+        x: f64,
+        y: f64,
+        lx: f64,
+        ly: f64,
+    },
+}
+
+/// A smooth potential energy surface `E(x)` over `R^dim`.
+///
+/// Implementations must keep the three functions exactly consistent: the gradient is the
+/// derivative of the energy and the Hessian the derivative of the gradient (tests check both
+/// against finite differences).
+pub trait Landscape: Sync {
+    /// Number of coordinates.
+    fn dim(&self) -> usize;
+
+    /// Energy `E(x)`.
+    fn energy(&self, x: &[f64]) -> f64;
+
+    /// Energy and gradient `grad E(x)` (written into `grad`, which has length `dim`).
+    /// The force is `F = -grad E`.
+    fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64;
+
+    /// Analytic Hessian `d^2 E / dx_a dx_b` (symmetric, `dim x dim`).
+    fn hessian(&self, x: &[f64]) -> DMatrix<f64>;
+
+    /// Number of particles the coordinates describe, two coordinates each. Kicks of a climbing
+    /// string and the identity rule work per particle.
+    fn particles(&self) -> usize {
+        self.dim() / 2
+    }
+
+    /// Whether `x` is a legal state: right length, finite, and inside the domain.
+    fn check_state(&self, x: &[f64]) -> Result<(), StateError> {
+        if x.len() != self.dim() {
+            return Err(StateError::WrongLength {
+                expected: self.dim(),
+                got: x.len(),
+            });
+        }
+        match x.iter().position(|v| !v.is_finite()) {
+            Some(index) => Err(StateError::NotFinite {
+                index,
+                value: x[index],
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Largest absolute component of a vector (the max-force norm when applied to a gradient).
+pub fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0_f64, |m, a| m.max(a.abs()))
+}

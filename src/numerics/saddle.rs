@@ -1,0 +1,202 @@
+//! Newton-type refinement of a saddle (partitioned rational function optimisation with mode
+//! following) and the count of negative Hessian modes.
+
+use super::linalg::spectrum;
+use super::minimize::Minimized;
+use crate::model::{max_abs, Landscape};
+
+/// Parameters of the saddle refinement.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefineParams {
+    /// Stop when every force component is below this.
+    pub ftol: f64,
+    /// A refined point counts as stationary when its largest force component is below this.
+    pub accept: f64,
+    /// Largest coordinate change of one step (trust radius).
+    pub max_step: f64,
+    pub max_iter: u64,
+    /// Modes with `|lambda| <= soft_factor * max force` are left alone, unless followed. A rattler
+    /// that still touches one neighbour with a residual force f has a tangential mode of about
+    /// `-f/r` (r >= 2 R_min), whose Newton step `g/lambda` is meaningless; 10 covers
+    /// `sqrt(2) / (2 R_min)` for the paper's disks, and the cut vanishes as the force does.
+    pub soft_factor: f64,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        Self {
+            ftol: 1e-14,
+            accept: 1e-12,
+            max_step: 0.01,
+            max_iter: 100,
+            soft_factor: 10.0,
+        }
+    }
+}
+
+/// The lowest root of the secular equation `lambda = sum_i g_i^2 / (lambda - lambda_i)` below
+/// `min_i lambda_i`: the rational-function shift of the minimising modes. The left side minus the
+/// right is increasing on that interval, so bisection is safe.
+fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
+    if modes.is_empty() {
+        return 0.0;
+    }
+    let g2: f64 = modes.iter().map(|(_, g)| g * g).sum();
+    let lmin = modes.iter().map(|(l, _)| *l).fold(f64::INFINITY, f64::min);
+    let f = |x: f64| x - modes.iter().map(|(l, g)| g * g / (x - l)).sum::<f64>();
+    let mut lo = lmin.min(0.0) - g2.sqrt() - 1.0;
+    let mut hi = lmin - 1e-300_f64.max(lmin.abs() * 1e-15);
+    if f(hi) <= 0.0 {
+        return hi;
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-16 * hi.abs().max(1e-300) {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// P-RFO (Baker, J. Comput. Chem. 7, 385, 1986) maximising along one followed Hessian mode and
+/// minimising along all others. The followed mode is first the eigenvector with the largest
+/// overlap with `follow` (the climbing string's tangent, say), then at every step the one with
+/// the largest overlap with the previous followed mode, among the negative modes if there are
+/// any. Modes with
+/// `|lambda| <= max(1e-12 max |lambda|, soft_factor max |g|)` (free rattlers, residual rattler
+/// contacts) are left alone. Near an index-1 saddle the
+/// step is Newton's, so convergence is quadratic. A trust region on the largest coordinate change
+/// (at most `max_step`) shrinks until a step lowers the max force, so every accepted point is
+/// better than the last.
+pub fn refine_saddle<L: Landscape + ?Sized>(
+    l: &L,
+    x0: &[f64],
+    follow: &[f64],
+    p: &RefineParams,
+) -> Minimized {
+    let n = x0.len();
+    let mut x = x0.to_vec();
+    let mut g = vec![0.0; n];
+    let mut energy = l.energy_gradient(&x, &mut g);
+    let mut max_force = max_abs(&g);
+    let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
+    let mut followed = follow.to_vec();
+    let mut trust = p.max_step;
+    let mut trial = vec![0.0; n];
+    let mut g_trial = vec![0.0; n];
+    'outer: while max_force >= p.ftol && iterations < p.max_iter && max_force.is_finite() {
+        iterations += 1;
+        let s = spectrum(l.hessian(&x));
+        hessian_evals += 1;
+        let scale = s.values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let cut = (1e-12 * scale).max(p.soft_factor * max_force);
+        let overlap = |k: usize| -> f64 {
+            s.vectors
+                .column(k)
+                .iter()
+                .zip(&followed)
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                .abs()
+        };
+        // Follow a negative mode when there is one (the overlap alone can jump to a positive mode
+        // when contacts form or break and two modes cross).
+        let negative: Vec<usize> = (0..n).filter(|&k| s.values[k] < -cut).collect();
+        let candidates: Vec<usize> = if negative.is_empty() {
+            (0..n).collect()
+        } else {
+            negative
+        };
+        let f = candidates
+            .iter()
+            .copied()
+            .max_by(|&a, &b| overlap(a).total_cmp(&overlap(b)))
+            .unwrap_or(0);
+        let gk: Vec<f64> = (0..n)
+            .map(|k| s.vectors.column(k).iter().zip(&g).map(|(a, b)| a * b).sum())
+            .collect();
+        let lf = s.values[f];
+        let lambda_p = 0.5 * lf + (0.25 * lf * lf + gk[f] * gk[f]).sqrt();
+        let others: Vec<(f64, f64)> = (0..n)
+            .filter(|&k| k != f && s.values[k].abs() > cut)
+            .map(|k| (s.values[k], gk[k]))
+            .collect();
+        let lambda_n = rfo_shift(&others);
+        let mut step = vec![0.0; n];
+        for k in 0..n {
+            let h = if k == f {
+                let d = lf - lambda_p;
+                if d != 0.0 {
+                    -gk[k] / d
+                } else {
+                    0.0
+                }
+            } else if s.values[k].abs() > cut {
+                -gk[k] / (s.values[k] - lambda_n)
+            } else {
+                0.0
+            };
+            for (sa, va) in step.iter_mut().zip(s.vectors.column(k).iter()) {
+                *sa += h * va;
+            }
+        }
+        followed = s.vectors.column(f).iter().cloned().collect();
+        let full = max_abs(&step);
+        if !full.is_finite() || full == 0.0 {
+            break;
+        }
+        // Trust region on the largest coordinate change: shrink until the step lowers max |g|.
+        loop {
+            let length = full.min(trust);
+            for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
+                *t = xa + sa * (length / full);
+            }
+            let e = l.energy_gradient(&trial, &mut g_trial);
+            force_evals += 1;
+            let m = max_abs(&g_trial);
+            tracing::debug!(
+                iterations,
+                max_force = m,
+                energy = e,
+                followed = f,
+                lambda_followed = lf,
+                lowest = s.values[0],
+                step = length,
+                "p-rfo step"
+            );
+            if m < max_force {
+                std::mem::swap(&mut x, &mut trial);
+                std::mem::swap(&mut g, &mut g_trial);
+                energy = e;
+                max_force = m;
+                if length == trust {
+                    trust = (2.0 * trust).min(p.max_step);
+                }
+                break;
+            }
+            trust = 0.25 * length;
+            if trust < 1e-14 {
+                break 'outer;
+            }
+        }
+    }
+    Minimized {
+        x,
+        energy,
+        max_force,
+        iterations,
+        force_evals,
+        hessian_evals,
+        converged: max_force < p.accept,
+    }
+}
+/// Number of eigenvalues below `-tol`.
+pub fn count_negative(values: &[f64], tol: f64) -> usize {
+    values.iter().filter(|&&v| v < -tol).count()
+}

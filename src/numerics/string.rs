@@ -1,0 +1,389 @@
+//! The string method and its climbing variant (paper section 3, eqns 8-10; model.md sections 4
+//! and 5).
+//!
+//! A string is `N_s` images `phi_1..phi_Ns` of the coordinate vector, kept equally spaced in arc
+//! length by linear interpolation after every step.
+
+use super::linalg::{dot, norm};
+use crate::model::{max_abs, Landscape};
+
+/// Images of a string, each a coordinate vector.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Images {
+    pub dim: usize,
+    /// `ns * dim` numbers, image after image.
+    pub data: Vec<f64>,
+}
+
+impl Images {
+    /// `ns` images linearly interpolated from `a` to `b`.
+    pub fn linear(a: &[f64], b: &[f64], ns: usize) -> Self {
+        let dim = a.len();
+        let mut data = Vec::with_capacity(ns * dim);
+        for j in 0..ns {
+            let t = j as f64 / (ns - 1) as f64;
+            data.extend(a.iter().zip(b).map(|(p, q)| p + t * (q - p)));
+        }
+        Self { dim, data }
+    }
+
+    pub fn from_images(images: &[Vec<f64>]) -> Self {
+        Self {
+            dim: images[0].len(),
+            data: images.concat(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len() / self.dim
+    }
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+    pub fn image(&self, j: usize) -> &[f64] {
+        &self.data[j * self.dim..(j + 1) * self.dim]
+    }
+    pub fn image_mut(&mut self, j: usize) -> &mut [f64] {
+        &mut self.data[j * self.dim..(j + 1) * self.dim]
+    }
+    pub fn to_vecs(&self) -> Vec<Vec<f64>> {
+        (0..self.len()).map(|j| self.image(j).to_vec()).collect()
+    }
+
+    /// Unit tangent at the last image, `(phi_N - phi_(N-1)) / |phi_N - phi_(N-1)|` (zero if the
+    /// two coincide).
+    pub fn end_tangent(&self) -> Vec<f64> {
+        let n = self.len();
+        let mut t: Vec<f64> = self
+            .image(n - 1)
+            .iter()
+            .zip(self.image(n - 2))
+            .map(|(a, b)| a - b)
+            .collect();
+        let len = norm(&t);
+        if len > 0.0 {
+            t.iter_mut().for_each(|a| *a /= len);
+        }
+        t
+    }
+
+    /// The first `keep` images redistributed as `ns` images equally spaced in arc length.
+    pub fn reparametrise(&self, keep: usize, ns: usize) -> Self {
+        let dim = self.dim;
+        let mut cumulative = vec![0.0; keep];
+        for j in 1..keep {
+            let d: f64 = self
+                .image(j)
+                .iter()
+                .zip(self.image(j - 1))
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum();
+            cumulative[j] = cumulative[j - 1] + d.sqrt();
+        }
+        let total = cumulative[keep - 1];
+        let mut data = Vec::with_capacity(ns * dim);
+        if total.is_nan() || total <= 0.0 {
+            for _ in 0..ns {
+                data.extend_from_slice(self.image(0));
+            }
+            return Self { dim, data };
+        }
+        let mut seg = 1;
+        for k in 0..ns {
+            let target = total * k as f64 / (ns - 1) as f64;
+            if k == ns - 1 {
+                data.extend_from_slice(self.image(keep - 1));
+                break;
+            }
+            while seg < keep - 1 && cumulative[seg] < target {
+                seg += 1;
+            }
+            let (s0, s1) = (cumulative[seg - 1], cumulative[seg]);
+            let t = if s1 > s0 { (target - s0) / (s1 - s0) } else { 0.0 };
+            let (a, b) = (self.image(seg - 1), self.image(seg));
+            data.extend(a.iter().zip(b).map(|(p, q)| p + t * (q - p)));
+        }
+        Self { dim, data }
+    }
+
+    /// Largest coordinate difference between two strings of the same shape.
+    pub fn max_change(&self, other: &Images) -> f64 {
+        self.data
+            .iter()
+            .zip(&other.data)
+            .fold(0.0, |m, (a, b)| m.max((a - b).abs()))
+    }
+}
+
+/// A test of the climbing image (coordinates, unit tangent, max force) that ends the climb when
+/// true.
+pub type HandOffTest<'a> = dyn FnMut(&[f64], &[f64], f64) -> bool + 'a;
+
+/// Parameters of a climbing string.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClimbParams {
+    /// Images `N_s` (paper: 30).
+    pub images: usize,
+    /// Climbing speed `nu > 1` (paper: 2.0).
+    pub nu: f64,
+    /// Time step (paper: 0.1).
+    pub dt: f64,
+    /// Converged when the largest change of any coordinate of any image in one step is below this
+    /// (paper's text: 1e-7; the reference code: 1e-6).
+    pub step_tol: f64,
+    /// If set, also require the climbing image's largest force component below this (the
+    /// reference code: 1e-6).
+    pub force_tol: Option<f64>,
+    /// Iteration cap (paper: 5e5).
+    pub max_iter: u64,
+}
+
+impl Default for ClimbParams {
+    fn default() -> Self {
+        Self {
+            images: 30,
+            nu: 2.0,
+            dt: 0.1,
+            step_tol: 1e-7,
+            force_tol: None,
+            max_iter: 500_000,
+        }
+    }
+}
+
+/// How a string evolution stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StringStop {
+    Converged,
+    /// Stopped by the caller's hand-off test (the climbing image is ready for a Newton-type
+    /// refinement).
+    HandedOff,
+    NotConverged,
+    /// The energy decreased right after the first image: nothing of the string is left.
+    TruncatedToNothing,
+    /// A disk of the climbing image left the domain (through a wall).
+    LeftDomain,
+    /// An energy or a coordinate stopped being finite.
+    NonFinite,
+}
+
+/// The state of a string when its evolution stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StringRun {
+    pub stop: StringStop,
+    pub iterations: u64,
+    pub force_evals: u64,
+    /// Times the string was cut at a decrease of the energy.
+    pub truncations: u64,
+    pub images: Images,
+    /// Energies at the images of `images` (as last evaluated).
+    pub energies: Vec<f64>,
+}
+
+/// Climbing string (eqns 8-10 with dt): from `start` (a minimum, held fixed) towards `end`.
+/// Images `2..N_s-1` follow `phi <- phi - dt grad E`; the last climbs,
+/// `phi_N <- phi_N - dt (grad E - nu (grad E . tau) tau)` with `tau = unit(phi_N - phi_(N-1))`.
+/// At the first image whose energy is below its predecessor's the string is cut there and the
+/// `N_s` images redistributed on what remains (monotonicity). `in_domain` tells when the climbing
+/// image has gone through a wall. Every `check_every` iterations `hand_off(climbing image,
+/// tangent, max force)` may end the climb early.
+pub fn climb<L: Landscape + ?Sized>(
+    l: &L,
+    start: &[f64],
+    end: &[f64],
+    p: &ClimbParams,
+    in_domain: &dyn Fn(&[f64]) -> bool,
+    check_every: u64,
+    hand_off: &mut HandOffTest<'_>,
+) -> StringRun {
+    let ns = p.images;
+    let dim = start.len();
+    let mut images = Images::linear(start, end, ns);
+    let mut energies = vec![0.0; ns];
+    let mut grads = vec![0.0; ns * dim];
+    energies[0] = l.energy(start);
+    let (mut iterations, mut force_evals, mut truncations) = (0u64, 1u64, 0u64);
+    let finish = |stop, iterations, force_evals, truncations, images: Images, energies: Vec<f64>| StringRun {
+        stop,
+        iterations,
+        force_evals,
+        truncations,
+        images,
+        energies,
+    };
+    loop {
+        for j in 1..ns {
+            energies[j] = l.energy_gradient(images.image(j), &mut grads[j * dim..(j + 1) * dim]);
+        }
+        force_evals += (ns - 1) as u64;
+        if energies.iter().any(|e| !e.is_finite()) {
+            return finish(
+                StringStop::NonFinite,
+                iterations,
+                force_evals,
+                truncations,
+                images,
+                energies,
+            );
+        }
+        if iterations >= p.max_iter {
+            return finish(
+                StringStop::NotConverged,
+                iterations,
+                force_evals,
+                truncations,
+                images,
+                energies,
+            );
+        }
+        iterations += 1;
+        // Monotonicity: cut at the first decrease.
+        if let Some(j) = (1..ns).find(|&j| energies[j] < energies[j - 1]) {
+            truncations += 1;
+            if j == 1 {
+                return finish(
+                    StringStop::TruncatedToNothing,
+                    iterations,
+                    force_evals,
+                    truncations,
+                    images,
+                    energies,
+                );
+            }
+            images = images.reparametrise(j, ns);
+            continue;
+        }
+        let climbing_force = max_abs(&grads[(ns - 1) * dim..]);
+        let tau = images.end_tangent();
+        if check_every > 0
+            && iterations % check_every == 0
+            && hand_off(images.image(ns - 1), &tau, climbing_force)
+        {
+            return finish(
+                StringStop::HandedOff,
+                iterations,
+                force_evals,
+                truncations,
+                images,
+                energies,
+            );
+        }
+        let mut next = images.clone();
+        for j in 1..ns - 1 {
+            let g = &grads[j * dim..(j + 1) * dim];
+            for (xa, ga) in next.image_mut(j).iter_mut().zip(g) {
+                *xa -= p.dt * ga;
+            }
+        }
+        let g = &grads[(ns - 1) * dim..];
+        let gt = dot(g, &tau);
+        for ((xa, ga), ta) in next.image_mut(ns - 1).iter_mut().zip(g).zip(&tau) {
+            *xa -= p.dt * (ga - p.nu * gt * ta);
+        }
+        let next = next.reparametrise(ns, ns);
+        let change = next.max_change(&images);
+        images = next;
+        let climbing = images.image(ns - 1);
+        if climbing.iter().any(|v| !v.is_finite()) {
+            return finish(
+                StringStop::NonFinite,
+                iterations,
+                force_evals,
+                truncations,
+                images,
+                energies,
+            );
+        }
+        if !in_domain(climbing) {
+            return finish(
+                StringStop::LeftDomain,
+                iterations,
+                force_evals,
+                truncations,
+                images,
+                energies,
+            );
+        }
+        if change < p.step_tol && p.force_tol.is_none_or(|t| climbing_force < t) {
+            for j in 1..ns {
+                energies[j] = l.energy(images.image(j));
+            }
+            force_evals += (ns - 1) as u64;
+            return finish(
+                StringStop::Converged,
+                iterations,
+                force_evals,
+                truncations,
+                images,
+                energies,
+            );
+        }
+    }
+}
+
+/// Plain string method (eqn 8 on every image, ends included) until the largest coordinate change
+/// in one step is below `step_tol` or `max_iter` steps: relaxes a path onto the minimum energy path
+/// between the two minima its ends fall into.
+pub fn relax<L: Landscape + ?Sized>(
+    l: &L,
+    mut images: Images,
+    dt: f64,
+    step_tol: f64,
+    max_iter: u64,
+) -> StringRun {
+    let ns = images.len();
+    let dim = images.dim;
+    let mut energies = vec![0.0; ns];
+    let mut grads = vec![0.0; ns * dim];
+    let (mut iterations, mut force_evals) = (0u64, 0u64);
+    loop {
+        for j in 0..ns {
+            energies[j] = l.energy_gradient(images.image(j), &mut grads[j * dim..(j + 1) * dim]);
+        }
+        force_evals += ns as u64;
+        if energies.iter().any(|e| !e.is_finite()) {
+            return StringRun {
+                stop: StringStop::NonFinite,
+                iterations,
+                force_evals,
+                truncations: 0,
+                images,
+                energies,
+            };
+        }
+        if iterations >= max_iter {
+            return StringRun {
+                stop: StringStop::NotConverged,
+                iterations,
+                force_evals,
+                truncations: 0,
+                images,
+                energies,
+            };
+        }
+        iterations += 1;
+        let mut next = images.clone();
+        for (xa, ga) in next.data.iter_mut().zip(&grads) {
+            *xa -= dt * ga;
+        }
+        let next = next.reparametrise(ns, ns);
+        let change = next.max_change(&images);
+        images = next;
+        if change < step_tol {
+            for j in 0..ns {
+                energies[j] = l.energy(images.image(j));
+            }
+            force_evals += ns as u64;
+            return StringRun {
+                stop: StringStop::Converged,
+                iterations,
+                force_evals,
+                truncations: 0,
+                images,
+                energies,
+            };
+        }
+    }
+}
