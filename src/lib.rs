@@ -19,5 +19,8 @@
 pub mod cli;
 pub mod config;
 pub mod explore;
+pub mod job;
 pub mod model;
 pub mod numerics;
+pub mod runner;
+pub mod store;

@@ -1,6 +1,7 @@
 //! The command line: clap structs, the one-shot commands, and the mapping of errors to exit
 //! codes. The only module that prints.
 
+mod batch;
 mod oneshot;
 
 use clap::{Parser, Subcommand};
@@ -11,8 +12,13 @@ pub mod exit {
     pub const OK: i32 = 0;
     /// A failure while working (an I/O error, a numerical failure that ends a command).
     pub const FAILURE: i32 = 1;
-    /// Bad usage or bad input: wrong flags, a file that is not a valid configuration or job.
+    /// Bad usage or bad input: wrong flags, a file that is not a valid configuration or job, a
+    /// store that is missing, not ours, or from a newer schema; nothing was changed.
     pub const USAGE: i32 = 2;
+    /// Stopped by SIGINT or SIGTERM; everything committed is kept: `resume` carries on.
+    pub const INTERRUPTED: i32 = 3;
+    /// Another run holds the store's lease.
+    pub const BUSY: i32 = 4;
 }
 
 /// An error with the exit code it deserves.
@@ -20,6 +26,10 @@ pub mod exit {
 pub enum CliError {
     #[error("{0}")]
     Usage(String),
+    #[error("{0}")]
+    Busy(String),
+    #[error("interrupted")]
+    Interrupted,
     #[error(transparent)]
     Failure(#[from] anyhow::Error),
 }
@@ -28,6 +38,8 @@ impl CliError {
     pub fn code(&self) -> i32 {
         match self {
             CliError::Usage(_) => exit::USAGE,
+            CliError::Busy(_) => exit::BUSY,
+            CliError::Interrupted => exit::INTERRUPTED,
             CliError::Failure(_) => exit::FAILURE,
         }
     }
@@ -53,6 +65,16 @@ pub enum Command {
     Minimize(oneshot::MinimizeArgs),
     /// Climb K strings from one minimum, verify and connect the saddles; prints JSON.
     Saddles(oneshot::SaddlesArgs),
+    /// Create a store from a job file and find the starting minimum.
+    Init(batch::InitArgs),
+    /// Explore until the job's budget is reached or nothing is left.
+    Run(batch::RunArgs),
+    /// Carry on after any stop (Ctrl-C, SIGTERM, kill -9, a crash).
+    Resume(batch::RunArgs),
+    /// Progress of a store: explored, queued, found, outcomes, rate, time left.
+    Status(batch::StatusArgs),
+    /// Run a read-only SQL query on a store.
+    Sql(batch::SqlArgs),
 }
 
 /// Parse, run, and return the exit code. Messages go to stderr, results to stdout.
@@ -68,13 +90,19 @@ pub fn main() -> i32 {
     let result = match cli.command {
         Command::Minimize(args) => oneshot::minimize(args),
         Command::Saddles(args) => oneshot::saddles(args),
+        Command::Init(args) => batch::init(args),
+        Command::Run(args) => batch::run(args, "run"),
+        Command::Resume(args) => batch::run(args, "resume"),
+        Command::Status(args) => batch::status(args),
+        Command::Sql(args) => batch::sql(args),
     };
     match result {
         Ok(()) => exit::OK,
         Err(e) => {
             match &e {
-                CliError::Usage(m) => eprintln!("hydra-batch: error: {m}"),
+                CliError::Usage(m) | CliError::Busy(m) => eprintln!("hydra-batch: error: {m}"),
                 CliError::Failure(err) => eprintln!("hydra-batch: error: {err:#}"),
+                CliError::Interrupted => {}
             }
             e.code()
         }

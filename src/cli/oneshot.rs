@@ -80,7 +80,9 @@ fn jamming_json(j: &Jamming) -> Value {
     json!({
         "label": j.label.as_str(),
         "rattlers": j.rattler_indices(),
-        "contacts": j.contacts.iter().sum::<usize>(),
+        "contacts": j.pair_contacts + j.wall_contacts,
+        "pair_contacts": j.pair_contacts,
+        "wall_contacts": j.wall_contacts,
         "min_nonrattler_eigenvalue": j.min_eigenvalue(),
     })
 }

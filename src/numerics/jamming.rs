@@ -49,6 +49,9 @@ pub struct Jamming {
     pub rattlers: Vec<bool>,
     /// Contacts (other disks and walls) of each disk before any removal.
     pub contacts: Vec<usize>,
+    /// Overlapping pairs and wall contacts before any removal.
+    pub pair_contacts: usize,
+    pub wall_contacts: usize,
     pub label: Label,
     /// Eigenvalues of the Hessian of the non-rattler disks alone, ascending (empty when floppy).
     pub eigenvalues: Vec<f64>,
@@ -71,6 +74,11 @@ impl Jamming {
 /// largest set in which every disk has 3 or more contacts, so the order of removal is irrelevant.
 /// Returns the rattler mask and the contact count of each disk before removal.
 pub fn rattlers(disks: &HertzDisks, x: &[f64]) -> (Vec<bool>, Vec<usize>) {
+    let (removed, initial, _, _) = rattlers_and_counts(disks, x);
+    (removed, initial)
+}
+
+fn rattlers_and_counts(disks: &HertzDisks, x: &[f64]) -> (Vec<bool>, Vec<usize>, usize, usize) {
     let n = disks.n();
     let crate::model::Contacts { pairs, walls } = disks.contacts(x);
     let mut count = vec![0usize; n];
@@ -101,18 +109,20 @@ pub fn rattlers(disks: &HertzDisks, x: &[f64]) -> (Vec<bool>, Vec<usize>) {
             }
         }
     }
-    (removed, initial)
+    (removed, initial, pairs.len(), walls.len())
 }
 
 /// Rattlers, then the label from the eigenvalues of the Hessian of the remaining disks with the
 /// rattlers deleted from the system (their contacts no longer count).
 pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
-    let (rattlers, contacts) = rattlers(disks, x);
+    let (rattlers, contacts, pair_contacts, wall_contacts) = rattlers_and_counts(disks, x);
     let keep: Vec<usize> = (0..disks.n()).filter(|&i| !rattlers[i]).collect();
     if keep.is_empty() {
         return Jamming {
             rattlers,
             contacts,
+            pair_contacts,
+            wall_contacts,
             label: Label::Floppy,
             eigenvalues: Vec::new(),
         };
@@ -128,6 +138,8 @@ pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
     Jamming {
         rattlers,
         contacts,
+        pair_contacts,
+        wall_contacts,
         label,
         eigenvalues,
     }

@@ -1,0 +1,376 @@
+//! `init`, `run`, `resume`, `status` and `sql`: the batch runner over a store.
+
+use super::CliError;
+use crate::job::Job;
+use crate::runner::{self, InitError, RunError, RunOptions, StopReason};
+use crate::store::{Cell, Store, StoreError};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(clap::Args, Debug)]
+pub struct InitArgs {
+    /// The job file (see jobs/).
+    #[arg(long, value_name = "FILE")]
+    pub job: PathBuf,
+    /// The store to create; refused if the file exists.
+    #[arg(long, value_name = "FILE")]
+    pub db: PathBuf,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The store (created by `init`).
+    #[arg(long, value_name = "FILE")]
+    pub db: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub workers: Option<u64>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Stop cleanly after exploring this many minima (as if interrupted).
+    #[arg(long, hide = true, value_parser = clap::value_parser!(u64).range(1..))]
+    pub stop_after: Option<u64>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct StatusArgs {
+    #[arg(long, value_name = "FILE")]
+    pub db: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Table,
+    Csv,
+    Json,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SqlArgs {
+    #[arg(long, value_name = "FILE")]
+    pub db: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub format: Format,
+    /// A read-only statement, e.g. "SELECT id, energy, label FROM minima".
+    pub query: String,
+}
+
+fn store_error(e: StoreError) -> CliError {
+    match e {
+        StoreError::Missing(_)
+        | StoreError::Exists(_)
+        | StoreError::NotOurs(..)
+        | StoreError::Newer { .. } => CliError::Usage(e.to_string()),
+        StoreError::Leased { .. } => CliError::Busy(e.to_string()),
+        other => CliError::Failure(other.into()),
+    }
+}
+
+pub fn init(args: InitArgs) -> Result<(), CliError> {
+    let path = args.job.display().to_string();
+    let (job, text) = Job::load(&path).map_err(|e| CliError::Usage(e.to_string()))?;
+    let summary = runner::init(&args.db, &job, &text).map_err(|e| match e {
+        InitError::Store(s) => store_error(s),
+        InitError::Job(m) => CliError::Usage(format!("{path}: {m}")),
+        other => CliError::Failure(other.into()),
+    })?;
+    eprintln!(
+        "created {} for job {:?}: start minimum E = {:.6e} ({}, {} rattlers, max force {:.1e}); next: hydra-batch run --db {}",
+        args.db.display(),
+        job.name,
+        summary.energy,
+        summary.label,
+        summary.rattlers,
+        summary.max_force,
+        args.db.display()
+    );
+    Ok(())
+}
+
+/// The flag set by SIGINT / SIGTERM. A second signal exits at once (the store is consistent at
+/// every instant, so that loses only the minimum in progress).
+fn shutdown_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = Arc::clone(&flag);
+        let _ = ctrlc::set_handler(move || {
+            if f.swap(true, Ordering::SeqCst) {
+                eprintln!("hydra-batch: second signal, exiting now");
+                std::process::exit(super::exit::INTERRUPTED);
+            }
+            eprintln!("hydra-batch: stopping after the current transaction (signal again to exit now)");
+        });
+        flag
+    })
+    .clone()
+}
+
+pub fn run(args: RunArgs, command: &'static str) -> Result<(), CliError> {
+    if command == "resume" && !args.db.exists() {
+        return Err(store_error(StoreError::Missing(args.db.clone())));
+    }
+    let workers = args
+        .workers
+        .map(|w| w as usize)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let mut opts = RunOptions::new(workers, command);
+    opts.progress = !args.quiet;
+    opts.stop_after = args.stop_after;
+    let flag = shutdown_flag();
+    let summary = runner::run(&args.db, &opts, &flag).map_err(|e| match e {
+        RunError::Store(s) => store_error(s),
+        other => CliError::Failure(other.into()),
+    })?;
+    match summary.reason {
+        StopReason::Interrupted => {
+            eprintln!(
+                "interrupted after exploring {} minima in this run ({} of {} in all); everything committed is kept.\n\
+                 resume with: hydra-batch resume --db {}",
+                summary.explored_now,
+                summary.explored,
+                summary.budget,
+                args.db.display()
+            );
+            Err(CliError::Interrupted)
+        }
+        reason => {
+            eprintln!(
+                "done ({}): explored {} minima in this run, {} of {} in all, in {:.1} s",
+                if reason == StopReason::Budget {
+                    "budget reached"
+                } else {
+                    "nothing left to explore"
+                },
+                summary.explored_now,
+                summary.explored,
+                summary.budget,
+                summary.seconds
+            );
+            Ok(())
+        }
+    }
+}
+
+pub fn status(args: StatusArgs) -> Result<(), CliError> {
+    let store = Store::open_read_only(&args.db).map_err(store_error)?;
+    let job = store.job().map_err(store_error)?;
+    let c = store.counts().map_err(store_error)?;
+    let lease = store.lease().map_err(store_error)?;
+    let runs: Vec<_> = store
+        .runs()
+        .map_err(store_error)?
+        .into_iter()
+        .filter(|r| r.command != "init")
+        .collect();
+    let (_, rows) = store
+        .query(
+            "SELECT COALESCE(SUM((julianday(COALESCE(r.stopped_at,
+                        (SELECT MAX(explored_at) FROM queue q WHERE q.run = r.id), r.started_at))
+                      - julianday(r.started_at)) * 86400.0), 0.0)
+             FROM runs r WHERE r.command IN ('run', 'resume')",
+        )
+        .map_err(store_error)?;
+    let wall = match rows.first().and_then(|r| r.first()) {
+        Some(Cell::Real(v)) => *v,
+        _ => 0.0,
+    };
+    let budget = job.explored_minima as i64;
+    let remaining = (budget - c.explored)
+        .max(0)
+        .min(c.explored.max(0) + c.queued + c.claimed);
+    let rate = if wall > 0.0 { c.explored as f64 / wall } else { 0.0 };
+    let eta = (rate > 0.0).then(|| remaining as f64 / rate);
+    let running = lease.as_ref().filter(|l| l.3 > 0.0);
+    if args.json {
+        let v = serde_json::json!({
+            "job": job.name,
+            "method": job.method,
+            "budget": budget,
+            "counts": c,
+            "running": running.map(|l| serde_json::json!({"owner": l.0, "host": l.1, "pid": l.2})),
+            "runs": runs.len(),
+            "run_seconds": wall,
+            "minima_per_hour": rate * 3600.0,
+            "eta_seconds": eta,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| CliError::Failure(e.into()))?
+        );
+        return Ok(());
+    }
+    println!("store    {}", args.db.display());
+    let method = serde_json::to_value(job.method)
+        .ok()
+        .and_then(|v| v.as_str().map(String::from))
+        .unwrap_or_default();
+    println!(
+        "job      {} (method {method}, {} strings per minimum)",
+        job.name, job.strings_per_minimum
+    );
+    println!(
+        "explored {} of {} (queued {}, claimed {})",
+        c.explored, budget, c.queued, c.claimed
+    );
+    println!(
+        "found    {} minima ({} jammed, {} floppy, {} unstable), {} saddles, {} edges",
+        c.minima, c.jammed, c.floppy, c.unstable, c.saddles, c.edges
+    );
+    let outcomes: Vec<String> = c.outcomes.iter().map(|(o, n)| format!("{o} {n}")).collect();
+    println!(
+        "strings  {} attempts: {}",
+        c.attempts,
+        if outcomes.is_empty() {
+            "-".into()
+        } else {
+            outcomes.join(", ")
+        }
+    );
+    println!(
+        "work     {} force evaluations, {:.1} s in {} runs",
+        c.force_evals,
+        wall,
+        runs.len()
+    );
+    match eta {
+        Some(s) if remaining > 0 => println!(
+            "rate     {:.1} minima per hour; about {:.0} s left",
+            rate * 3600.0,
+            s
+        ),
+        _ if c.explored >= budget => {
+            println!("rate     {:.1} minima per hour; budget reached", rate * 3600.0)
+        }
+        _ => println!("rate     -"),
+    }
+    match running {
+        Some((owner, host, pid, _)) => println!("running  yes: pid {pid} on {host} ({owner})"),
+        None => println!("running  no"),
+    }
+    Ok(())
+}
+
+fn cell_text(c: &Cell) -> String {
+    match c {
+        Cell::Null => "NULL".into(),
+        Cell::Integer(i) => i.to_string(),
+        Cell::Real(r) => format!("{r:?}"),
+        Cell::Text(t) => t.clone(),
+        Cell::Blob(b) => format!("<{} bytes>", b.len()),
+    }
+}
+
+fn cell_json(c: &Cell) -> serde_json::Value {
+    match c {
+        Cell::Null => serde_json::Value::Null,
+        Cell::Integer(i) => (*i).into(),
+        Cell::Real(r) => {
+            serde_json::Number::from_f64(*r).map_or(serde_json::Value::Null, serde_json::Value::Number)
+        }
+        Cell::Text(t) => t.clone().into(),
+        Cell::Blob(b) => format!("<{} bytes>", b.len()).into(),
+    }
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Widest cell shown in a table; longer text (coordinates, paths) is cut with an ellipsis.
+const TABLE_CELL: usize = 48;
+
+pub fn sql(args: SqlArgs) -> Result<(), CliError> {
+    let store = Store::open_read_only(&args.db).map_err(store_error)?;
+    let (names, rows) = store.query(&args.query).map_err(|e| match e {
+        StoreError::Sqlite { source, .. } => CliError::Usage(format!("{}: {source}", args.db.display())),
+        StoreError::Invalid { message, .. } => CliError::Usage(message),
+        other => store_error(other),
+    })?;
+    let mut out = String::new();
+    match args.format {
+        Format::Json => {
+            let list: Vec<serde_json::Value> = rows
+                .iter()
+                .map(|r| {
+                    serde_json::Value::Object(names.iter().cloned().zip(r.iter().map(cell_json)).collect())
+                })
+                .collect();
+            out = serde_json::to_string_pretty(&list).map_err(|e| CliError::Failure(e.into()))?;
+            out.push('\n');
+        }
+        Format::Csv => {
+            out.push_str(&names.iter().map(|n| csv_field(n)).collect::<Vec<_>>().join(","));
+            out.push('\n');
+            for r in &rows {
+                out.push_str(
+                    &r.iter()
+                        .map(|c| csv_field(&cell_text(c)))
+                        .collect::<Vec<_>>()
+                        .join(","),
+                );
+                out.push('\n');
+            }
+        }
+        Format::Table => {
+            let cut = |s: String| -> String {
+                if s.chars().count() > TABLE_CELL {
+                    let mut t: String = s.chars().take(TABLE_CELL - 1).collect();
+                    t.push('…');
+                    t
+                } else {
+                    s
+                }
+            };
+            let cells: Vec<Vec<String>> = rows
+                .iter()
+                .map(|r| r.iter().map(|c| cut(cell_text(c))).collect())
+                .collect();
+            let mut width: Vec<usize> = names.iter().map(|n| n.chars().count()).collect();
+            for r in &cells {
+                for (w, c) in width.iter_mut().zip(r) {
+                    *w = (*w).max(c.chars().count());
+                }
+            }
+            let line = |items: &[String]| -> String {
+                items
+                    .iter()
+                    .zip(&width)
+                    .map(|(s, w)| format!("{s:<w$}", w = *w))
+                    .collect::<Vec<_>>()
+                    .join("  ")
+                    .trim_end()
+                    .to_string()
+            };
+            out.push_str(&line(&names));
+            out.push('\n');
+            out.push_str(&line(&width.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>()));
+            out.push('\n');
+            for r in &cells {
+                out.push_str(&line(r));
+                out.push('\n');
+            }
+            out.push_str(&format!(
+                "({} row{})\n",
+                rows.len(),
+                if rows.len() == 1 { "" } else { "s" }
+            ));
+        }
+    }
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(out.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other.map_err(|e| CliError::Failure(e.into())),
+    }
+}

@@ -1,0 +1,341 @@
+//! Job files: everything that determines a run's results, validated and resolved once.
+//!
+//! A job file names the system, the start, the method and its parameters, the budget and a seed.
+//! Parameters not given take the chosen method's defaults; the resolved job (every parameter
+//! spelled out) is what the store keeps, so a resume never depends on this program's defaults or
+//! on the environment.
+
+use crate::explore::{Method, SearchParams};
+use crate::model::{HertzDisks, Landscape};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// What is wrong with a job file. Messages name the field.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not valid JSON: {message}")]
+    Json { path: String, message: String },
+    #[error("{path}: field `{field}`: {message}")]
+    Field {
+        path: String,
+        field: String,
+        message: String,
+    },
+}
+
+/// The system of disks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SystemSpec {
+    /// Number of disks with the paper's size ratio and packing fraction (19: the paper's system).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disks: Option<usize>,
+    /// Explicit radii (instead of `disks`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radii: Option<Vec<f64>>,
+    /// Box sides `[lx, ly]` with explicit radii (default `[1, 1]`).
+    #[serde(default, rename = "box", skip_serializing_if = "Option::is_none")]
+    pub box_size: Option<[f64; 2]>,
+}
+
+/// Where the exploration starts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    /// Minimise from a uniformly random configuration with this seed; if that minimum is not
+    /// jammed, seeds `random_seed + 1, + 2, ...` are tried (up to 1000).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_seed: Option<u64>,
+    /// Or start from these coordinates (minimised first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coords: Option<Vec<f64>>,
+}
+
+/// How minima are sampled (model.md section 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampling {
+    /// Explore from one minimum, then every new jammed minimum in the order found.
+    #[default]
+    Hydra,
+}
+
+/// A job file as written by a user.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JobFile {
+    name: String,
+    #[serde(default)]
+    description: Option<String>,
+    seed: u64,
+    #[serde(default)]
+    sampling: Sampling,
+    #[serde(default)]
+    system: Option<SystemSpec>,
+    start: StartSpec,
+    /// Minima to explore.
+    explored_minima: u64,
+    strings_per_minimum: u64,
+    method: Method,
+    /// Overrides of the method's parameters (see `SearchParams`), nested like the resolved job.
+    #[serde(default)]
+    params: Option<Value>,
+}
+
+/// A validated job with every parameter resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    pub name: String,
+    pub description: Option<String>,
+    pub seed: u64,
+    pub sampling: Sampling,
+    pub system: SystemSpec,
+    pub start: StartSpec,
+    pub explored_minima: u64,
+    pub strings_per_minimum: u64,
+    pub method: Method,
+    pub params: SearchParams,
+}
+
+fn field(path: &str, field: impl Into<String>, message: impl Into<String>) -> JobError {
+    JobError::Field {
+        path: path.to_string(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// Overlay `over` onto `base`, refusing keys that `base` does not have.
+fn overlay(base: &mut Value, over: &Value, at: &str, path: &str) -> Result<(), JobError> {
+    match (base, over) {
+        (Value::Object(b), Value::Object(o)) => {
+            for (k, v) in o {
+                let here = format!("{at}.{k}");
+                match b.get_mut(k) {
+                    None => {
+                        let known: Vec<&String> = b.keys().collect();
+                        return Err(field(
+                            path,
+                            here,
+                            format!("unknown field; expected one of {known:?}"),
+                        ));
+                    }
+                    Some(slot) if slot.is_object() && v.is_object() => overlay(slot, v, &here, path)?,
+                    Some(slot) => *slot = v.clone(),
+                }
+            }
+            Ok(())
+        }
+        _ => Err(field(path, at, "expected an object")),
+    }
+}
+
+fn positive(path: &str, name: &str, v: f64) -> Result<(), JobError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(field(
+            path,
+            name,
+            format!("must be a finite number above 0, got {v}"),
+        ))
+    }
+}
+
+impl Job {
+    /// Read and validate a job file.
+    pub fn load(path: &str) -> Result<(Job, String), JobError> {
+        let text = std::fs::read_to_string(path).map_err(|source| JobError::Io {
+            path: path.to_string(),
+            source,
+        })?;
+        let job = Self::parse(&text, path)?;
+        Ok((job, text))
+    }
+
+    /// Validate job text; `path` names it in messages.
+    pub fn parse(text: &str, path: &str) -> Result<Job, JobError> {
+        let value: Value = serde_json::from_str(text).map_err(|e| JobError::Json {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        let de = serde_path_to_error::deserialize::<_, JobFile>(&value);
+        let file = de.map_err(|e| {
+            let at = e.path().to_string();
+            field(
+                path,
+                if at == "." { "(top level)".into() } else { at },
+                e.into_inner().to_string(),
+            )
+        })?;
+        let mut params = serde_json::to_value(SearchParams::for_method(file.method)).expect("params encode");
+        if let Some(over) = &file.params {
+            overlay(&mut params, over, "params", path)?;
+        }
+        let params: SearchParams = serde_path_to_error::deserialize(&params)
+            .map_err(|e| field(path, format!("params.{}", e.path()), e.into_inner().to_string()))?;
+        let job = Job {
+            name: file.name,
+            description: file.description,
+            seed: file.seed,
+            sampling: file.sampling,
+            system: file.system.unwrap_or(SystemSpec {
+                disks: Some(19),
+                radii: None,
+                box_size: None,
+            }),
+            start: file.start,
+            explored_minima: file.explored_minima,
+            strings_per_minimum: file.strings_per_minimum,
+            method: file.method,
+            params: SearchParams {
+                method: file.method,
+                ..params
+            },
+        };
+        job.validate(path)?;
+        Ok(job)
+    }
+
+    /// The system the job describes.
+    pub fn disks(&self) -> Result<HertzDisks, String> {
+        match (&self.system.disks, &self.system.radii) {
+            (Some(_), Some(_)) => Err("give either `disks` or `radii`, not both".into()),
+            (Some(19), None) if self.system.box_size.is_none() => Ok(HertzDisks::paper()),
+            (Some(n), None) if self.system.box_size.is_none() => {
+                if *n >= 2 {
+                    Ok(HertzDisks::paper_like(*n))
+                } else {
+                    Err(format!("at least 2 disks, got {n}"))
+                }
+            }
+            (Some(_), None) => Err("`box` goes with explicit `radii`".into()),
+            (None, Some(radii)) => {
+                let [lx, ly] = self.system.box_size.unwrap_or([1.0, 1.0]);
+                HertzDisks::new(radii.clone(), lx, ly, 1.0).map_err(|e| e.to_string())
+            }
+            (None, None) => Err("give `disks` or `radii`".into()),
+        }
+    }
+
+    fn validate(&self, path: &str) -> Result<(), JobError> {
+        let disks = self.disks().map_err(|m| field(path, "system", m))?;
+        if self.name.trim().is_empty() {
+            return Err(field(path, "name", "must not be empty"));
+        }
+        match (&self.start.random_seed, &self.start.coords) {
+            (Some(_), Some(_)) => {
+                return Err(field(path, "start", "give `random_seed` or `coords`, not both"))
+            }
+            (None, None) => return Err(field(path, "start", "give `random_seed` or `coords`")),
+            (None, Some(c)) => {
+                if c.len() != disks.dim() {
+                    return Err(field(
+                        path,
+                        "start.coords",
+                        format!(
+                            "has {} numbers, the system of {} disks needs {}",
+                            c.len(),
+                            disks.n(),
+                            disks.dim()
+                        ),
+                    ));
+                }
+                disks
+                    .check_state(c)
+                    .map_err(|e| field(path, "start.coords", e.to_string()))?;
+            }
+            _ => {}
+        }
+        if self.explored_minima == 0 {
+            return Err(field(path, "explored_minima", "must be at least 1"));
+        }
+        if self.strings_per_minimum == 0 || self.strings_per_minimum > 1_000_000 {
+            return Err(field(
+                path,
+                "strings_per_minimum",
+                "must be between 1 and 1000000",
+            ));
+        }
+        let p = &self.params;
+        if p.climb.images < 3 {
+            return Err(field(
+                path,
+                "params.climb.images",
+                format!("must be at least 3, got {}", p.climb.images),
+            ));
+        }
+        if !(p.climb.nu.is_finite() && p.climb.nu > 1.0) {
+            return Err(field(
+                path,
+                "params.climb.nu",
+                format!("must be a number above 1, got {}", p.climb.nu),
+            ));
+        }
+        positive(path, "params.climb.dt", p.climb.dt)?;
+        positive(path, "params.climb.step_tol", p.climb.step_tol)?;
+        if let Some(t) = p.climb.force_tol {
+            positive(path, "params.climb.force_tol", t)?;
+        }
+        if p.climb.max_iter == 0 {
+            return Err(field(path, "params.climb.max_iter", "must be at least 1"));
+        }
+        positive(path, "params.kick", p.kick)?;
+        if p.kick > 0.5 * disks.box_size().0.min(disks.box_size().1) {
+            return Err(field(
+                path,
+                "params.kick",
+                format!("{} is larger than half the box", p.kick),
+            ));
+        }
+        if let Some(h) = &p.hand_off {
+            if h.every == 0 {
+                return Err(field(path, "params.hand_off.every", "must be at least 1"));
+            }
+            positive(path, "params.hand_off.max_force", h.max_force)?;
+            positive(path, "params.hand_off.negative_tol", h.negative_tol)?;
+            positive(path, "params.hand_off.max_move", h.max_move)?;
+            if !(0.0..=1.0).contains(&h.min_overlap) {
+                return Err(field(
+                    path,
+                    "params.hand_off.min_overlap",
+                    "must be between 0 and 1",
+                ));
+            }
+        }
+        positive(path, "params.refine.ftol", p.refine.ftol)?;
+        positive(path, "params.refine.accept", p.refine.accept)?;
+        positive(path, "params.refine.max_step", p.refine.max_step)?;
+        positive(path, "params.refine.soft_factor", p.refine.soft_factor)?;
+        positive(path, "params.negative_tol", p.negative_tol)?;
+        positive(path, "params.reference_negative_tol", p.reference_negative_tol)?;
+        positive(path, "params.identity.tol", p.identity.tol)?;
+        let d = &p.descent;
+        positive(path, "params.descent.push", d.push)?;
+        positive(path, "params.descent.dt", d.dt)?;
+        positive(path, "params.descent.step_tol", d.step_tol)?;
+        positive(path, "params.descent.handoff_force", d.handoff_force)?;
+        positive(path, "params.descent.polish_accept", d.polish_accept)?;
+        if d.images < 3 {
+            return Err(field(path, "params.descent.images", "must be at least 3"));
+        }
+        if d.max_iter == 0 {
+            return Err(field(path, "params.descent.max_iter", "must be at least 1"));
+        }
+        if p.climb.dt > 1.0 || d.dt > 1.0 {
+            return Err(field(
+                path,
+                "params",
+                "dt above 1 is unstable for kappa = 1 walls",
+            ));
+        }
+        Ok(())
+    }
+}

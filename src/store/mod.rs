@@ -1,0 +1,909 @@
+//! The store: one SQLite file that is the whole state of a run and its checkpoint.
+//!
+//! The only module that knows SQL. Every state change is one `BEGIN IMMEDIATE` transaction (in WAL
+//! mode a deferred transaction that reads then writes fails at once with SQLITE_BUSY). The queue
+//! is a list of claims with leases, so a later backend can share it between machines; today a
+//! store has one runner at a time, guarded by the `lease` row.
+
+mod schema;
+
+pub use schema::{APPLICATION_ID, SCHEMA_VERSION};
+
+use crate::job::Job;
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension, TransactionBehavior};
+use std::path::{Path, PathBuf};
+
+/// What can go wrong with a store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{0}: no such store (create one with `hydra-batch init`)")]
+    Missing(PathBuf),
+    #[error("{0}: already exists; init refuses to overwrite a store (choose another --db or delete it)")]
+    Exists(PathBuf),
+    #[error("{0}: not a hydra-batch store ({1})")]
+    NotOurs(PathBuf, String),
+    #[error("{path}: store schema version {found} is newer than this program supports ({supported}); use a newer hydra-batch")]
+    Newer {
+        path: PathBuf,
+        found: i64,
+        supported: i64,
+    },
+    #[error("{path}: the store is being run by {owner} (pid {pid} on {host}, lease valid for {seconds:.0} s more); a second run is refused")]
+    Leased {
+        path: PathBuf,
+        owner: String,
+        host: String,
+        pid: i64,
+        seconds: f64,
+    },
+    #[error("{path}: lost the lease to {owner}; stopping without writing")]
+    LeaseLost { path: PathBuf, owner: String },
+    #[error("{path}: pragma {pragma} is {found:?} after setting it to {wanted:?}")]
+    Pragma {
+        path: PathBuf,
+        pragma: &'static str,
+        wanted: String,
+        found: String,
+    },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("{path}: {source}")]
+    Sqlite {
+        path: PathBuf,
+        #[source]
+        source: rusqlite::Error,
+    },
+}
+
+pub type Result<T> = std::result::Result<T, StoreError>;
+
+/// A minimum or saddle as the identity rule needs it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownState {
+    pub id: i64,
+    pub coords: Vec<f64>,
+    pub rattlers: Vec<bool>,
+}
+
+/// A minimum row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MinimumRow {
+    pub id: i64,
+    pub energy: f64,
+    pub coords: Vec<f64>,
+    pub label: String,
+    pub max_force: f64,
+    pub rattlers: Vec<usize>,
+    pub contacts: usize,
+    pub min_eigenvalue: Option<f64>,
+    pub source: &'static str,
+    pub parent: Option<i64>,
+    pub depth: i64,
+    /// Put it on the to-explore list.
+    pub queue: bool,
+}
+
+/// A saddle row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SaddleRow {
+    pub id: i64,
+    pub energy: f64,
+    pub coords: Vec<f64>,
+    pub max_force: f64,
+    pub hessian_index: usize,
+    pub negative_eigenvalue: f64,
+    pub index_reference: Option<usize>,
+    pub rattlers: Vec<usize>,
+    pub minimum: i64,
+    pub string_index: u64,
+}
+
+/// An edge row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeRow {
+    pub id: i64,
+    pub from_minimum: i64,
+    pub saddle: i64,
+    pub to_minimum: i64,
+    pub barrier_forward: f64,
+    pub barrier_backward: f64,
+    pub near_is_start: bool,
+    pub far_converged: bool,
+    pub one_transition_cuts: u64,
+    pub descent_iterations: u64,
+    pub descent_force_evals: u64,
+    pub path: Vec<Vec<f64>>,
+    pub path_energies: Vec<f64>,
+}
+
+/// A string attempt row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AttemptRow {
+    pub string_index: u64,
+    pub seed: u64,
+    pub kick_disk: usize,
+    pub kick_theta: f64,
+    pub outcome: &'static str,
+    pub iterations: u64,
+    pub force_evals: u64,
+    pub hessian_evals: u64,
+    pub truncations: u64,
+    pub seconds: f64,
+    pub index_reference: Option<usize>,
+    pub hessian_index: Option<usize>,
+    pub stationary_energy: Option<f64>,
+    pub saddle: Option<i64>,
+    pub new_saddle: bool,
+}
+
+/// Everything the exploration of one minimum produced: committed in one transaction.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Exploration {
+    pub minimum: i64,
+    pub attempts: Vec<AttemptRow>,
+    pub saddles: Vec<SaddleRow>,
+    pub minima: Vec<MinimumRow>,
+    pub edges: Vec<EdgeRow>,
+    pub seconds: f64,
+}
+
+/// Who holds a lease.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaseOwner {
+    pub owner: String,
+    pub host: String,
+    pub pid: i64,
+}
+
+impl LeaseOwner {
+    /// This process.
+    pub fn this_process() -> Self {
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+            .map(|h| h.trim().to_string())
+            .unwrap_or_else(|_| "unknown-host".into());
+        let pid = std::process::id() as i64;
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        Self {
+            owner: format!("{host}:{pid}:{nanos:x}"),
+            host,
+            pid,
+        }
+    }
+
+    /// Whether a process holding a lease is certainly gone: same host, and no such pid.
+    fn is_dead(host: &str, pid: i64) -> bool {
+        let here = Self::this_process();
+        host == here.host && pid != here.pid && !Path::new(&format!("/proc/{pid}")).exists()
+    }
+}
+
+/// Seconds since the Unix epoch.
+pub fn now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// Counts for `status` and the runner.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct Counts {
+    pub minima: i64,
+    pub jammed: i64,
+    pub floppy: i64,
+    pub unstable: i64,
+    pub saddles: i64,
+    pub edges: i64,
+    pub explored: i64,
+    pub queued: i64,
+    pub claimed: i64,
+    pub attempts: i64,
+    pub force_evals: i64,
+    pub explore_seconds: f64,
+    pub outcomes: Vec<(String, i64)>,
+}
+
+/// A row of the runs table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunRow {
+    pub id: i64,
+    pub command: String,
+    pub started_at: String,
+    pub stopped_at: Option<String>,
+    pub stop_reason: Option<String>,
+    pub workers: Option<i64>,
+}
+
+/// A value of a query result.
+pub type Cell = rusqlite::types::Value;
+
+pub struct Store {
+    conn: Connection,
+    path: PathBuf,
+}
+
+fn json_vec<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).expect("numbers encode")
+}
+
+fn log10(v: f64) -> Option<f64> {
+    (v > 0.0 && v.is_finite()).then(|| v.log10())
+}
+
+impl Store {
+    fn err(&self) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
+        |source| StoreError::Sqlite {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Create a new store for `job` at `path`; refuses an existing file. `init` writes the start
+    /// minimum through [`Store::insert_start`] before the file is moved into place, so a failed
+    /// init leaves nothing behind.
+    pub fn create(path: &Path, job: &Job, job_text: &str) -> Result<Store> {
+        if path.exists() {
+            return Err(StoreError::Exists(path.to_path_buf()));
+        }
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE
+                | OpenFlags::SQLITE_OPEN_CREATE
+                | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|source| StoreError::Sqlite {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut store = Store {
+            conn,
+            path: path.to_path_buf(),
+        };
+        store.configure()?;
+        schema::migrate(&mut store.conn, &store.path, true)?;
+        let resolved = serde_json::to_string_pretty(job).expect("job encodes");
+        store
+            .conn
+            .execute(
+                "INSERT INTO job (id, name, job_file, resolved, seed, created_at, program_version)
+                 VALUES (1, ?1, ?2, ?3, ?4, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'), ?5)",
+                params![
+                    job.name,
+                    job_text,
+                    resolved,
+                    job.seed as i64,
+                    env!("CARGO_PKG_VERSION")
+                ],
+            )
+            .map_err(store.err())?;
+        Ok(store)
+    }
+
+    /// Open an existing store for writing, migrating it to this program's schema.
+    pub fn open(path: &Path) -> Result<Store> {
+        let mut store = Self::open_with(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        store.configure()?;
+        schema::migrate(&mut store.conn, &store.path, false)?;
+        Ok(store)
+    }
+
+    /// Open an existing store for reading only (`status`, `sql`, reports): never writes.
+    pub fn open_read_only(path: &Path) -> Result<Store> {
+        let store = Self::open_with(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        store
+            .conn
+            .busy_timeout(std::time::Duration::from_secs(10))
+            .map_err(store.err())?;
+        schema::check(&store.conn, &store.path)?;
+        store
+            .conn
+            .pragma_update(None, "query_only", true)
+            .map_err(store.err())?;
+        Ok(store)
+    }
+
+    fn open_with(path: &Path, flags: OpenFlags) -> Result<Store> {
+        if !path.exists() {
+            return Err(StoreError::Missing(path.to_path_buf()));
+        }
+        let conn = Connection::open_with_flags(path, flags).map_err(|source| StoreError::Sqlite {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let store = Store {
+            conn,
+            path: path.to_path_buf(),
+        };
+        // A file that is not SQLite fails here, on the first read.
+        schema::check(&store.conn, &store.path)?;
+        Ok(store)
+    }
+
+    /// WAL, full sync, foreign keys, a busy timeout; each pragma read back.
+    fn configure(&mut self) -> Result<()> {
+        self.conn
+            .busy_timeout(std::time::Duration::from_secs(10))
+            .map_err(self.err())?;
+        let checks: [(&'static str, &str, &str); 3] = [
+            ("journal_mode", "wal", "wal"),
+            ("synchronous", "FULL", "2"),
+            ("foreign_keys", "ON", "1"),
+        ];
+        for (pragma, value, expect) in checks {
+            self.conn.pragma_update(None, pragma, value).map_err(self.err())?;
+            let found: String = self
+                .conn
+                .pragma_query_value(None, pragma, |r| r.get::<_, rusqlite::types::Value>(0))
+                .map(|v| match v {
+                    rusqlite::types::Value::Integer(i) => i.to_string(),
+                    rusqlite::types::Value::Text(t) => t.to_lowercase(),
+                    other => format!("{other:?}"),
+                })
+                .map_err(self.err())?;
+            if found != expect {
+                return Err(StoreError::Pragma {
+                    path: self.path.clone(),
+                    pragma,
+                    wanted: value.into(),
+                    found,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Close the store (checkpointing the WAL).
+    pub fn close(self) -> Result<()> {
+        let path = self.path.clone();
+        self.conn
+            .close()
+            .map_err(|(_, source)| StoreError::Sqlite { path, source })
+    }
+
+    /// The resolved job.
+    pub fn job(&self) -> Result<Job> {
+        let text: String = self
+            .conn
+            .query_row("SELECT resolved FROM job WHERE id = 1", [], |r| r.get(0))
+            .optional()
+            .map_err(self.err())?
+            .ok_or_else(|| StoreError::Invalid {
+                path: self.path.clone(),
+                message: "the store has no job".into(),
+            })?;
+        serde_json::from_str(&text).map_err(|e| StoreError::Invalid {
+            path: self.path.clone(),
+            message: format!("the stored job does not parse: {e}"),
+        })
+    }
+
+    /// The job file as given at init.
+    pub fn job_file(&self) -> Result<String> {
+        self.conn
+            .query_row("SELECT job_file FROM job WHERE id = 1", [], |r| r.get(0))
+            .map_err(self.err())
+    }
+
+    /// Insert the start minimum (id 1, depth 0) and queue it if jammed.
+    pub fn insert_start(&mut self, m: &MinimumRow) -> Result<()> {
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|source| StoreError::Sqlite {
+                path: self.path.clone(),
+                source,
+            })?;
+        insert_minimum(&tx, m).map_err(|source| StoreError::Sqlite {
+            path: self.path.clone(),
+            source,
+        })?;
+        tx.commit().map_err(|source| StoreError::Sqlite {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// Start a run: take the lease (refused while another live process holds it), record the run.
+    pub fn begin_run(&mut self, who: &LeaseOwner, command: &str, workers: usize, ttl: f64) -> Result<i64> {
+        let path = self.path.clone();
+        let e = |source| StoreError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(e)?;
+        let held: Option<(String, String, i64, f64)> = tx
+            .query_row(
+                "SELECT owner, host, pid, expires_at FROM lease WHERE id = 1",
+                [],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)),
+            )
+            .optional()
+            .map_err(e)?;
+        let t = now();
+        if let Some((owner, host, pid, expires)) = held {
+            if expires > t && !LeaseOwner::is_dead(&host, pid) {
+                return Err(StoreError::Leased {
+                    path: self.path.clone(),
+                    owner,
+                    host,
+                    pid,
+                    seconds: expires - t,
+                });
+            }
+        }
+        tx.execute(
+            "INSERT INTO runs (command, program_version, workers, host, pid, started_at)
+             VALUES (?1, ?2, ?3, ?4, ?5, strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+            params![
+                command,
+                env!("CARGO_PKG_VERSION"),
+                workers as i64,
+                who.host,
+                who.pid
+            ],
+        )
+        .map_err(e)?;
+        let run = tx.last_insert_rowid();
+        tx.execute(
+            "INSERT INTO lease (id, owner, host, pid, run, expires_at) VALUES (1, ?1, ?2, ?3, ?4, ?5)
+             ON CONFLICT(id) DO UPDATE SET owner = excluded.owner, host = excluded.host,
+                 pid = excluded.pid, run = excluded.run, expires_at = excluded.expires_at",
+            params![who.owner, who.host, who.pid, run, t + ttl],
+        )
+        .map_err(e)?;
+        // Claims left by a runner that stopped without committing go back on the queue.
+        tx.execute(
+            "UPDATE queue SET state = 'queued', claimed_by = NULL, lease_expires = NULL WHERE state = 'claimed'",
+            [],
+        )
+        .map_err(e)?;
+        tx.commit().map_err(e)?;
+        Ok(run)
+    }
+
+    /// Extend the lease; fails if another runner has taken it.
+    pub fn renew_lease(&mut self, who: &LeaseOwner, ttl: f64) -> Result<()> {
+        let n = self
+            .conn
+            .execute(
+                "UPDATE lease SET expires_at = ?1 WHERE id = 1 AND owner = ?2",
+                params![now() + ttl, who.owner],
+            )
+            .map_err(self.err())?;
+        if n == 1 {
+            Ok(())
+        } else {
+            Err(self.lease_lost())
+        }
+    }
+
+    fn lease_lost(&self) -> StoreError {
+        let owner = self
+            .conn
+            .query_row("SELECT owner FROM lease WHERE id = 1", [], |r| r.get(0))
+            .unwrap_or_else(|_| "nobody".to_string());
+        StoreError::LeaseLost {
+            path: self.path.clone(),
+            owner,
+        }
+    }
+
+    /// End a run: record why, release the lease and the claims.
+    pub fn end_run(&mut self, who: &LeaseOwner, run: i64, reason: &str) -> Result<()> {
+        let path = self.path.clone();
+        let e = |source| StoreError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(e)?;
+        tx.execute(
+            "UPDATE runs SET stopped_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'), stop_reason = ?2 WHERE id = ?1",
+            params![run, reason],
+        )
+        .map_err(e)?;
+        tx.execute(
+            "UPDATE queue SET state = 'queued', claimed_by = NULL, lease_expires = NULL
+             WHERE state = 'claimed' AND claimed_by = ?1",
+            params![who.owner],
+        )
+        .map_err(e)?;
+        tx.execute(
+            "DELETE FROM lease WHERE id = 1 AND owner = ?1",
+            params![who.owner],
+        )
+        .map_err(e)?;
+        tx.commit().map_err(e)
+    }
+
+    /// Claim the first queued minimum with id above `after` (queue order is id order, which is
+    /// breadth-first order). Returns its id and coordinates.
+    pub fn claim_next(&mut self, who: &LeaseOwner, after: i64, ttl: f64) -> Result<Option<(i64, Vec<f64>)>> {
+        let path = self.path.clone();
+        let e = |source| StoreError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(e)?;
+        let next: Option<(i64, String)> = tx
+            .query_row(
+                "SELECT q.minimum, m.coords FROM queue q JOIN minima m ON m.id = q.minimum
+                 WHERE q.state = 'queued' AND q.minimum > ?1 ORDER BY q.minimum LIMIT 1",
+                params![after],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(e)?;
+        let Some((id, coords)) = next else {
+            return Ok(None);
+        };
+        tx.execute(
+            "UPDATE queue SET state = 'claimed', claimed_by = ?2, lease_expires = ?3 WHERE minimum = ?1",
+            params![id, who.owner, now() + ttl],
+        )
+        .map_err(e)?;
+        tx.commit().map_err(e)?;
+        let coords = serde_json::from_str(&coords).map_err(|err| StoreError::Invalid {
+            path: self.path.clone(),
+            message: format!("minimum {id}: coords do not parse: {err}"),
+        })?;
+        Ok(Some((id, coords)))
+    }
+
+    fn known(&self, table: &str) -> Result<Vec<KnownState>> {
+        let mut stmt = self
+            .conn
+            .prepare(&format!("SELECT id, coords, rattlers FROM {table} ORDER BY id"))
+            .map_err(self.err())?;
+        let rows = stmt
+            .query_map([], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                ))
+            })
+            .map_err(self.err())?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (id, coords, rattlers) = row.map_err(self.err())?;
+            let coords: Vec<f64> = serde_json::from_str(&coords).map_err(|err| StoreError::Invalid {
+                path: self.path.clone(),
+                message: format!("{table} {id}: coords do not parse: {err}"),
+            })?;
+            let list: Vec<usize> = serde_json::from_str(&rattlers).map_err(|err| StoreError::Invalid {
+                path: self.path.clone(),
+                message: format!("{table} {id}: rattlers do not parse: {err}"),
+            })?;
+            let mut mask = vec![false; coords.len() / 2];
+            for i in list {
+                if i < mask.len() {
+                    mask[i] = true;
+                }
+            }
+            out.push(KnownState {
+                id,
+                coords,
+                rattlers: mask,
+            });
+        }
+        Ok(out)
+    }
+
+    /// All minima, for the identity rule.
+    pub fn known_minima(&self) -> Result<Vec<KnownState>> {
+        self.known("minima")
+    }
+
+    /// All saddles, for the identity rule.
+    pub fn known_saddles(&self) -> Result<Vec<KnownState>> {
+        self.known("saddles")
+    }
+
+    /// Energy and depth of a minimum.
+    pub fn minimum_energy_depth(&self, id: i64) -> Result<(f64, i64)> {
+        self.conn
+            .query_row(
+                "SELECT energy, depth FROM minima WHERE id = ?1",
+                params![id],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .map_err(self.err())
+    }
+
+    /// The largest ids in use: (minima, saddles, edges).
+    pub fn max_ids(&self) -> Result<(i64, i64, i64)> {
+        self.conn
+            .query_row(
+                "SELECT (SELECT COALESCE(MAX(id), 0) FROM minima), (SELECT COALESCE(MAX(id), 0) FROM saddles),
+                        (SELECT COALESCE(MAX(id), 0) FROM edges)",
+                [],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .map_err(self.err())
+    }
+
+    /// Commit everything one minimum's exploration produced, in one transaction, if this runner
+    /// still holds the lease and the claim.
+    pub fn commit_exploration(&mut self, who: &LeaseOwner, run: i64, x: &Exploration) -> Result<()> {
+        let path = self.path.clone();
+        let e = |source| StoreError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(e)?;
+        let lease: Option<String> = tx
+            .query_row("SELECT owner FROM lease WHERE id = 1", [], |r| r.get(0))
+            .optional()
+            .map_err(e)?;
+        let claim: Option<(String, Option<String>)> = tx
+            .query_row(
+                "SELECT state, claimed_by FROM queue WHERE minimum = ?1",
+                params![x.minimum],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .optional()
+            .map_err(e)?;
+        if lease.as_deref() != Some(who.owner.as_str())
+            || claim != Some(("claimed".into(), Some(who.owner.clone())))
+        {
+            drop(tx);
+            return Err(self.lease_lost());
+        }
+        for m in &x.minima {
+            insert_minimum(&tx, m).map_err(e)?;
+        }
+        {
+            let mut st = tx
+                .prepare_cached(
+                    "INSERT INTO saddles (id, energy, coords, max_force, hessian_index, negative_eigenvalue,
+                         index_reference, rattlers, n_rattlers, minimum, string_index, log10_energy)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
+                )
+                .map_err(e)?;
+            for s in &x.saddles {
+                st.execute(params![
+                    s.id,
+                    s.energy,
+                    json_vec(&s.coords),
+                    s.max_force,
+                    s.hessian_index as i64,
+                    s.negative_eigenvalue,
+                    s.index_reference.map(|v| v as i64),
+                    json_vec(&s.rattlers),
+                    s.rattlers.len() as i64,
+                    s.minimum,
+                    s.string_index as i64,
+                    log10(s.energy),
+                ])
+                .map_err(e)?;
+            }
+        }
+        {
+            let mut st = tx
+                .prepare_cached(
+                    "INSERT INTO edges (id, from_minimum, saddle, to_minimum, barrier_forward, barrier_backward,
+                         near_is_start, far_converged, one_transition_cuts, descent_iterations,
+                         descent_force_evals, path, path_energies, log10_barrier_forward, log10_barrier_backward)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                )
+                .map_err(e)?;
+            for d in &x.edges {
+                st.execute(params![
+                    d.id,
+                    d.from_minimum,
+                    d.saddle,
+                    d.to_minimum,
+                    d.barrier_forward,
+                    d.barrier_backward,
+                    d.near_is_start,
+                    d.far_converged,
+                    d.one_transition_cuts as i64,
+                    d.descent_iterations as i64,
+                    d.descent_force_evals as i64,
+                    json_vec(&d.path),
+                    json_vec(&d.path_energies),
+                    log10(d.barrier_forward),
+                    log10(d.barrier_backward),
+                ])
+                .map_err(e)?;
+            }
+        }
+        {
+            let mut st = tx
+                .prepare_cached(
+                    "INSERT INTO string_attempts (minimum, string_index, seed, kick_disk, kick_theta, outcome,
+                         iterations, force_evals, hessian_evals, truncations, seconds, index_reference,
+                         hessian_index, stationary_energy, saddle, new_saddle)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
+                )
+                .map_err(e)?;
+            for a in &x.attempts {
+                st.execute(params![
+                    x.minimum,
+                    a.string_index as i64,
+                    a.seed as i64,
+                    a.kick_disk as i64,
+                    a.kick_theta,
+                    a.outcome,
+                    a.iterations as i64,
+                    a.force_evals as i64,
+                    a.hessian_evals as i64,
+                    a.truncations as i64,
+                    a.seconds,
+                    a.index_reference.map(|v| v as i64),
+                    a.hessian_index.map(|v| v as i64),
+                    a.stationary_energy,
+                    a.saddle,
+                    a.new_saddle,
+                ])
+                .map_err(e)?;
+            }
+        }
+        tx.execute(
+            "UPDATE queue SET state = 'explored', claimed_by = NULL, lease_expires = NULL, run = ?2,
+                 seconds = ?3, explored_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+             WHERE minimum = ?1",
+            params![x.minimum, run, x.seconds],
+        )
+        .map_err(e)?;
+        tx.commit().map_err(e)
+    }
+
+    /// Counts of everything, for `status`.
+    pub fn counts(&self) -> Result<Counts> {
+        let c = &self.conn;
+        let one = |sql: &str| -> Result<i64> { c.query_row(sql, [], |r| r.get(0)).map_err(self.err()) };
+        let mut counts = Counts {
+            minima: one("SELECT COUNT(*) FROM minima")?,
+            jammed: one("SELECT COUNT(*) FROM minima WHERE label = 'jammed'")?,
+            floppy: one("SELECT COUNT(*) FROM minima WHERE label = 'floppy'")?,
+            unstable: one("SELECT COUNT(*) FROM minima WHERE label = 'unstable'")?,
+            saddles: one("SELECT COUNT(*) FROM saddles")?,
+            edges: one("SELECT COUNT(*) FROM edges")?,
+            explored: one("SELECT COUNT(*) FROM queue WHERE state = 'explored'")?,
+            queued: one("SELECT COUNT(*) FROM queue WHERE state = 'queued'")?,
+            claimed: one("SELECT COUNT(*) FROM queue WHERE state = 'claimed'")?,
+            attempts: one("SELECT COUNT(*) FROM string_attempts")?,
+            force_evals: one(
+                "SELECT COALESCE((SELECT SUM(force_evals) FROM string_attempts), 0)
+                      + COALESCE((SELECT SUM(descent_force_evals) FROM edges), 0)",
+            )?,
+            explore_seconds: c
+                .query_row(
+                    "SELECT COALESCE(SUM(seconds), 0.0) FROM queue WHERE state = 'explored'",
+                    [],
+                    |r| r.get(0),
+                )
+                .map_err(self.err())?,
+            outcomes: Vec::new(),
+        };
+        let mut st = c
+            .prepare("SELECT outcome, COUNT(*) FROM string_attempts GROUP BY outcome ORDER BY COUNT(*) DESC, outcome")
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(self.err())?;
+        for row in rows {
+            counts.outcomes.push(row.map_err(self.err())?);
+        }
+        Ok(counts)
+    }
+
+    /// The active lease, if any: (owner, host, pid, seconds left).
+    pub fn lease(&self) -> Result<Option<(String, String, i64, f64)>> {
+        self.conn
+            .query_row(
+                "SELECT owner, host, pid, expires_at FROM lease WHERE id = 1",
+                [],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get::<_, f64>(3)? - now())),
+            )
+            .optional()
+            .map_err(self.err())
+    }
+
+    /// The runs, oldest first.
+    pub fn runs(&self) -> Result<Vec<RunRow>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT id, command, started_at, stopped_at, stop_reason, workers FROM runs ORDER BY id")
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| {
+                Ok(RunRow {
+                    id: r.get(0)?,
+                    command: r.get(1)?,
+                    started_at: r.get(2)?,
+                    stopped_at: r.get(3)?,
+                    stop_reason: r.get(4)?,
+                    workers: r.get(5)?,
+                })
+            })
+            .map_err(self.err())?;
+        rows.collect::<std::result::Result<_, _>>().map_err(self.err())
+    }
+
+    /// Run a read-only query: column names and rows. Statements that write are refused.
+    pub fn query(&self, sql: &str) -> Result<(Vec<String>, Vec<Vec<Cell>>)> {
+        let mut st = self.conn.prepare(sql).map_err(self.err())?;
+        if !st.readonly() {
+            return Err(StoreError::Invalid {
+                path: self.path.clone(),
+                message: "only read-only statements are allowed (SELECT, WITH ..., PRAGMA reads)".into(),
+            });
+        }
+        let names: Vec<String> = st.column_names().iter().map(|s| s.to_string()).collect();
+        let n = names.len();
+        let rows = st
+            .query_map([], |r| {
+                (0..n)
+                    .map(|i| r.get::<_, Cell>(i))
+                    .collect::<std::result::Result<Vec<_>, _>>()
+            })
+            .map_err(self.err())?;
+        let rows = rows
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(self.err())?;
+        Ok((names, rows))
+    }
+
+    /// `PRAGMA integrity_check`: "ok" when sound.
+    pub fn integrity_check(&self) -> Result<String> {
+        self.conn
+            .query_row("PRAGMA integrity_check", [], |r| r.get(0))
+            .map_err(self.err())
+    }
+}
+
+fn insert_minimum(tx: &rusqlite::Transaction<'_>, m: &MinimumRow) -> rusqlite::Result<()> {
+    tx.prepare_cached(
+        "INSERT INTO minima (id, energy, coords, label, max_force, rattlers, n_rattlers, contacts,
+             min_eigenvalue, source, parent, depth, log10_energy)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
+    )?
+    .execute(params![
+        m.id,
+        m.energy,
+        json_vec(&m.coords),
+        m.label,
+        m.max_force,
+        json_vec(&m.rattlers),
+        m.rattlers.len() as i64,
+        m.contacts as i64,
+        m.min_eigenvalue,
+        m.source,
+        m.parent,
+        m.depth,
+        log10(m.energy),
+    ])?;
+    if m.queue {
+        tx.prepare_cached("INSERT INTO queue (minimum, state) VALUES (?1, 'queued')")?
+            .execute(params![m.id])?;
+    }
+    Ok(())
+}
