@@ -1,1 +1,299 @@
-fn main() {}
+//! Kernel benchmarks: energy + gradient of Hertzian disk packings against a plain all-pairs
+//! baseline, the 19-disk Hessian, and one climbing string in paper and fast mode.
+//!
+//! Run with `cargo bench --bench kernel`. The run takes about one minute after compiling (every
+//! group sets its own warm-up, measurement time and sample size). After criterion's groups a
+//! summary table (measured with a plain `Instant` loop in the same run) is printed to stderr, so
+//! the library/baseline ratio is visible even when criterion's output is filtered.
+
+use criterion::{BenchmarkId, Criterion, SamplingMode};
+use hydra_batch::explore::{
+    characterise, random_configuration, run_string, string_seed, MinimumState, SearchParams,
+};
+use hydra_batch::model::{HertzDisks, Landscape};
+use hydra_batch::numerics::jamming::Label;
+use hydra_batch::numerics::minimize::gradient_descent;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+/// System sizes of the energy + gradient benchmark.
+const SIZES: [usize; 4] = [19, 64, 256, 1024];
+
+/// Climbing string index used for the paper-mode string (from the reference minimum with run
+/// seed 1: converges to an index-1 saddle in about 1e4 iterations, 0.1-0.2 s).
+const PAPER_STRING: u64 = 2;
+/// Climbing string index used for the fast-mode string (converges to a saddle, under 0.1 s).
+const FAST_STRING: u64 = 2;
+
+/// A dense configuration at (or near) a gradient-descent minimum.
+struct Case {
+    n: usize,
+    disks: HertzDisks,
+    x: Vec<f64>,
+    /// Evaluations per timing loop of the summary table.
+    reps: u32,
+}
+
+/// Plain all-pairs energy and gradient with `powf`, straight from model.md section 1: pair
+/// energy (4/9) kappa delta^(9/4), force kappa delta^(5/4) along the centre line, walls
+/// (kappa/2) w^2. Every unordered pair once.
+fn baseline_energy_gradient(radii: &[f64], lx: f64, ly: f64, kappa: f64, x: &[f64], grad: &mut [f64]) -> f64 {
+    let n = radii.len();
+    grad.iter_mut().for_each(|g| *g = 0.0);
+    let mut energy = 0.0;
+    for i in 0..n {
+        for j in (i + 1)..n {
+            let dx = x[2 * i] - x[2 * j];
+            let dy = x[2 * i + 1] - x[2 * j + 1];
+            let r = (dx * dx + dy * dy).sqrt();
+            let delta = radii[i] + radii[j] - r;
+            if delta > 0.0 {
+                energy += 4.0 / 9.0 * kappa * delta.powf(2.25);
+                let f = kappa * delta.powf(1.25);
+                let (ux, uy) = if r > 0.0 { (dx / r, dy / r) } else { (1.0, 0.0) };
+                grad[2 * i] -= f * ux;
+                grad[2 * i + 1] -= f * uy;
+                grad[2 * j] += f * ux;
+                grad[2 * j + 1] += f * uy;
+            }
+        }
+    }
+    for i in 0..n {
+        let r = radii[i];
+        for (axis, side) in [(0, lx), (1, ly)] {
+            let q = x[2 * i + axis];
+            let low = r - q;
+            if low > 0.0 {
+                energy += 0.5 * kappa * low * low;
+                grad[2 * i + axis] -= kappa * low;
+            }
+            let high = r - (side - q);
+            if high > 0.0 {
+                energy += 0.5 * kappa * high * high;
+                grad[2 * i + axis] += kappa * high;
+            }
+        }
+    }
+    energy
+}
+
+fn baseline(disks: &HertzDisks, x: &[f64], grad: &mut [f64]) -> f64 {
+    let (lx, ly) = disks.box_size();
+    baseline_energy_gradient(disks.radii(), lx, ly, disks.kappa(), x, grad)
+}
+
+/// Random start, then the paper's gradient descent (dt 0.1, max force 1e-7) with an iteration
+/// cap: the overlaps of a real packing, not of a random start.
+fn dense_case(n: usize) -> Case {
+    let disks = if n == 19 {
+        HertzDisks::paper()
+    } else {
+        HertzDisks::paper_like(n)
+    };
+    let (cap, reps) = match n {
+        19 => (300_000, 200_000),
+        64 => (200_000, 50_000),
+        256 => (50_000, 5_000),
+        _ => (20_000, 500),
+    };
+    let t = Instant::now();
+    // At N = 19 many random minima are floppy or barely jammed: take the first jammed one (the
+    // jamming analysis needs a dense eigendecomposition, so larger N take the first minimum).
+    let mut seed = 7 + n as u64;
+    let m = loop {
+        let m = gradient_descent(&disks, &random_configuration(&disks, seed), 0.1, 1e-7, cap);
+        if n > 19 || seed >= 40 + n as u64 || characterise(&disks, &m.x).label() == Label::Jammed {
+            break m;
+        }
+        seed += 1;
+    };
+    let contacts = disks.contacts(&m.x);
+    eprintln!(
+        "setup N={n}: seed {seed}, box {:.3}, descent {} iterations ({}), E = {:.3e}, \
+         max force = {:.1e}, {} pair contacts, {} wall contacts, {:.2} s",
+        disks.box_size().0,
+        m.iterations,
+        if m.converged { "converged" } else { "capped" },
+        m.energy,
+        m.max_force,
+        contacts.pairs.len(),
+        contacts.walls.len(),
+        t.elapsed().as_secs_f64()
+    );
+    // The baseline must compute the same thing.
+    let mut g_lib = vec![0.0; disks.dim()];
+    let mut g_base = vec![0.0; disks.dim()];
+    let e_lib = disks.energy_gradient(&m.x, &mut g_lib);
+    let e_base = baseline(&disks, &m.x, &mut g_base);
+    let g_err = g_lib
+        .iter()
+        .zip(&g_base)
+        .fold(0.0_f64, |a, (p, q)| a.max((p - q).abs()));
+    let g_scale = g_lib.iter().fold(0.0_f64, |a, p| a.max(p.abs())).max(1e-300);
+    assert!(
+        (e_lib - e_base).abs() <= 1e-12 * e_lib.abs() && g_err <= 1e-10 * g_scale.max(1e-6),
+        "baseline disagrees with the library at N = {n}: E {e_lib} vs {e_base}, gradient error {g_err}"
+    );
+    Case {
+        n,
+        disks,
+        x: m.x,
+        reps,
+    }
+}
+
+fn reference_minimum(disks: &HertzDisks) -> MinimumState {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/start-minimum.json");
+    let config = hydra_batch::config::load(path).expect("reference minimum");
+    characterise(disks, &config.coords)
+}
+
+fn bench_energy_gradient(c: &mut Criterion, cases: &[Case]) {
+    let mut group = c.benchmark_group("energy_gradient");
+    group
+        .warm_up_time(Duration::from_millis(700))
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(30);
+    for case in cases {
+        let mut grad = vec![0.0; case.disks.dim()];
+        group.bench_with_input(BenchmarkId::new("library", case.n), case, |b, case| {
+            b.iter(|| black_box(case.disks.energy_gradient(black_box(&case.x), &mut grad)))
+        });
+        group.bench_with_input(BenchmarkId::new("baseline", case.n), case, |b, case| {
+            b.iter(|| black_box(baseline(&case.disks, black_box(&case.x), &mut grad)))
+        });
+    }
+    group.finish();
+}
+
+fn bench_hessian(c: &mut Criterion, case19: &Case) {
+    let mut group = c.benchmark_group("hessian");
+    group
+        .warm_up_time(Duration::from_millis(700))
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(30);
+    group.bench_function(BenchmarkId::new("library", case19.n), |b| {
+        b.iter(|| black_box(case19.disks.hessian(black_box(&case19.x))))
+    });
+    group.finish();
+}
+
+/// Per-string cost measured once in setup.
+struct StringCost {
+    mode: &'static str,
+    k: u64,
+    seconds: f64,
+    force_evals: u64,
+    hessian_evals: u64,
+}
+
+fn bench_strings(c: &mut Criterion, disks: &HertzDisks, start: &MinimumState) -> Vec<StringCost> {
+    let modes = [
+        ("paper", SearchParams::paper(), PAPER_STRING),
+        ("fast", SearchParams::fast(), FAST_STRING),
+    ];
+    let mut costs = Vec::new();
+    let mut group = c.benchmark_group("string");
+    group
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(10);
+    for (mode, p, k) in modes {
+        let seed = string_seed(1, 0, k);
+        let t = Instant::now();
+        let a = run_string(disks, start, &p, k, seed);
+        let seconds = t.elapsed().as_secs_f64();
+        eprintln!(
+            "setup string {mode} k={k}: outcome {}, {} iterations, {} force evals, {} Hessians, \
+             {:.3} s, {:.0} ns per force eval (whole string)",
+            a.outcome.as_str(),
+            a.iterations,
+            a.force_evals,
+            a.hessian_evals,
+            seconds,
+            seconds * 1e9 / a.force_evals as f64
+        );
+        costs.push(StringCost {
+            mode,
+            k,
+            seconds,
+            force_evals: a.force_evals,
+            hessian_evals: a.hessian_evals,
+        });
+        group.bench_function(BenchmarkId::new(mode, k), |b| {
+            b.iter(|| black_box(run_string(disks, start, &p, k, seed)))
+        });
+    }
+    group.finish();
+    costs
+}
+
+/// Best of three timings of `reps` calls of `f`, in ns per call.
+fn ns_per_call(reps: u32, mut f: impl FnMut() -> f64) -> f64 {
+    (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..reps {
+                black_box(f());
+            }
+            t.elapsed().as_secs_f64() * 1e9 / reps as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn summary(cases: &[Case], strings: &[StringCost]) {
+    eprintln!();
+    eprintln!("energy+gradient, ns per evaluation (best of 3 Instant loops)");
+    eprintln!(
+        "{:>6} {:>8} {:>14} {:>14} {:>8}",
+        "N", "reps", "library", "baseline", "ratio"
+    );
+    for case in cases {
+        let mut grad = vec![0.0; case.disks.dim()];
+        let lib = ns_per_call(case.reps, || {
+            case.disks.energy_gradient(black_box(&case.x), &mut grad)
+        });
+        let base = ns_per_call(case.reps, || baseline(&case.disks, black_box(&case.x), &mut grad));
+        eprintln!(
+            "{:>6} {:>8} {:>14.1} {:>14.1} {:>8.2}",
+            case.n,
+            case.reps,
+            lib,
+            base,
+            base / lib
+        );
+    }
+    if let Some(case19) = cases.iter().find(|c| c.n == 19) {
+        let h = ns_per_call(20_000, || case19.disks.hessian(black_box(&case19.x))[(0, 0)]);
+        eprintln!("hessian N=19: {h:.0} ns");
+    }
+    eprintln!("strings from the reference minimum (setup run)");
+    eprintln!(
+        "{:>6} {:>4} {:>10} {:>12} {:>10} {:>14}",
+        "mode", "k", "ms", "force evals", "Hessians", "ns/force eval"
+    );
+    for s in strings {
+        eprintln!(
+            "{:>6} {:>4} {:>10.1} {:>12} {:>10} {:>14.0}",
+            s.mode,
+            s.k,
+            s.seconds * 1e3,
+            s.force_evals,
+            s.hessian_evals,
+            s.seconds * 1e9 / s.force_evals as f64
+        );
+    }
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    let cases: Vec<Case> = SIZES.iter().map(|&n| dense_case(n)).collect();
+    bench_energy_gradient(&mut c, &cases);
+    bench_hessian(&mut c, &cases[0]);
+    let disks = HertzDisks::paper();
+    let start = reference_minimum(&disks);
+    let strings = bench_strings(&mut c, &disks, &start);
+    c.final_summary();
+    summary(&cases, &strings);
+}

@@ -234,7 +234,7 @@ pub fn status(args: StatusArgs) -> Result<(), CliError> {
         }
     );
     println!(
-        "work     {} force evaluations, {:.1} s in {} runs",
+        "work     {} force evaluations, {:.1} s in {} run(s)",
         c.force_evals,
         wall,
         runs.len()

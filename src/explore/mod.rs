@@ -214,20 +214,40 @@ pub fn run_string(
     let t0 = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (kick_disk, kick_theta, end) = kick(disks, start, p, &mut rng);
-    let mut hand_off_evals = 0u64;
+    // Cost of the refinements tried during the climb, and the one that succeeded.
+    let mut cost = (0u64, 0u64, 0u64);
+    let mut handed: Option<Minimized> = None;
     let run = {
-        let handoff = p.hand_off;
+        let mut threshold = p.hand_off.map_or(0.0, |h| h.max_force);
         let mut test = |x: &[f64], tau: &[f64], fmax: f64| -> bool {
-            let Some(h) = handoff else { return false };
-            if fmax > h.max_force {
+            let Some(h) = p.hand_off else { return false };
+            if fmax > threshold {
                 return false;
             }
-            hand_off_evals += 1;
+            cost.2 += 1;
             let s = spectrum(disks.hessian(x));
-            let neg = count_negative(&s.values, h.negative_tol);
-            neg == 1 && {
-                let v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
-                dot(&v, tau).abs() >= h.min_overlap
+            let v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
+            if count_negative(&s.values, h.negative_tol) != 1 || dot(&v, tau).abs() < h.min_overlap {
+                return false;
+            }
+            let refined = refine_saddle(disks, x, tau, &p.refine);
+            cost.0 += refined.iterations;
+            cost.1 += refined.force_evals;
+            cost.2 += refined.hessian_evals;
+            let moved = Identity::max_displacement2(&refined.x, x);
+            if refined.converged && moved < h.max_move * h.max_move && in_box(disks)(&refined.x) {
+                handed = Some(refined);
+                true
+            } else {
+                // Not yet in the refinement's reach: climb on and try again closer in.
+                tracing::debug!(
+                    string,
+                    max_force = refined.max_force,
+                    moved2 = moved,
+                    "hand-off refinement failed"
+                );
+                threshold *= 0.1;
+                false
             }
         };
         let every = p.hand_off.map_or(0, |h| h.every);
@@ -247,9 +267,9 @@ pub fn run_string(
         kick_disk,
         kick_theta,
         outcome: Outcome::NotConverged,
-        iterations: run.iterations,
-        force_evals: run.force_evals,
-        hessian_evals: hand_off_evals,
+        iterations: run.iterations + cost.0,
+        force_evals: run.force_evals + cost.1,
+        hessian_evals: cost.2,
         truncations: run.truncations,
         seconds: 0.0,
         index_reference: None,
@@ -264,26 +284,33 @@ pub fn run_string(
         StringStop::Converged | StringStop::HandedOff => {
             let climbing = run.images.image(run.images.len() - 1).to_vec();
             let tau = run.images.end_tangent();
-            if run.stop == StringStop::Converged {
-                let ev = eigenvalues(disks.hessian(&climbing));
-                attempt.hessian_evals += 1;
-                attempt.index_reference = Some(count_negative(&ev, p.reference_negative_tol));
-            }
-            let refined = refine_saddle(disks, &climbing, &tau, &p.refine);
-            attempt.iterations += refined.iterations;
-            attempt.force_evals += refined.force_evals;
-            attempt.hessian_evals += refined.hessian_evals + 1;
+            let refined = match handed {
+                Some(r) => r,
+                None => {
+                    let ev = eigenvalues(disks.hessian(&climbing));
+                    attempt.index_reference = Some(count_negative(&ev, p.reference_negative_tol));
+                    let r = refine_saddle(disks, &climbing, &tau, &p.refine);
+                    attempt.iterations += r.iterations;
+                    attempt.force_evals += r.force_evals;
+                    attempt.hessian_evals += r.hessian_evals + 1;
+                    r
+                }
+            };
+            attempt.hessian_evals += 1;
             let (rattlers, _) = jamming::rattlers(disks, &refined.x);
             let (climbing_rattlers, _) = jamming::rattlers(disks, &climbing);
-            let tol = match run.stop {
-                StringStop::Converged => p.identity,
-                _ => Identity {
-                    tol: p.hand_off.map_or(p.identity.tol, |h| h.max_move * h.max_move),
-                    ..p.identity
-                },
-            };
-            let near = tol.same(&refined.x, &rattlers, &climbing, &climbing_rattlers);
+            let near = run.stop == StringStop::HandedOff
+                || p.identity
+                    .same(&refined.x, &rattlers, &climbing, &climbing_rattlers);
             if !refined.converged || !near || !in_box(disks)(&refined.x) {
+                tracing::debug!(
+                    string,
+                    converged = refined.converged,
+                    max_force = refined.max_force,
+                    near,
+                    moved2 = Identity::max_displacement2(&refined.x, &climbing),
+                    "refinement failed"
+                );
                 Outcome::RefineFailed
             } else {
                 let s = spectrum(disks.hessian(&refined.x));

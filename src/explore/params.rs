@@ -137,18 +137,24 @@ impl SearchParams {
         }
     }
 
-    /// The fast method: 16 images, hand-off to P-RFO at index 1, single descents with polish.
+    /// The fast method: 16 images, dt 0.2, a cap of 5e4 iterations, hand-off to P-RFO at index 1,
+    /// single descents with a Newton polish. Chosen on the reference minimum (examples/tune.rs):
+    /// dt 0.2 finds the same unique saddles as dt 0.1 with 4.7 times fewer evaluations; 8 images
+    /// find saddles whose near side does not lead back to the start; strings that have not
+    /// handed off after 5e4 iterations creep and dominate the cost.
     pub fn fast() -> Self {
         let paper = Self::paper();
         Self {
             method: Method::Fast,
             climb: ClimbParams {
                 images: 16,
+                dt: 0.2,
+                max_iter: 50_000,
                 ..paper.climb
             },
             kick_rattlers: false,
             hand_off: Some(HandOff {
-                every: 10,
+                every: 20,
                 max_force: 1e-4,
                 negative_tol: 1e-6,
                 min_overlap: 0.5,

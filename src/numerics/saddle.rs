@@ -1,7 +1,7 @@
 //! Newton-type refinement of a saddle (partitioned rational function optimisation with mode
 //! following) and the count of negative Hessian modes.
 
-use super::linalg::spectrum;
+use super::linalg::{norm, spectrum};
 use super::minimize::Minimized;
 use crate::model::{max_abs, Landscape};
 
@@ -16,7 +16,7 @@ pub struct RefineParams {
     /// Largest coordinate change of one step (trust radius).
     pub max_step: f64,
     pub max_iter: u64,
-    /// Modes with `|lambda| <= soft_factor * max force` are left alone, unless followed. A rattler
+    /// Negative modes with `|lambda| <= soft_factor * max force` are left alone, unless followed. A rattler
     /// that still touches one neighbour with a residual force f has a tangential mode of about
     /// `-f/r` (r >= 2 R_min), whose Newton step `g/lambda` is meaningless; 10 covers
     /// `sqrt(2) / (2 R_min)` for the paper's disks, and the cut vanishes as the force does.
@@ -69,8 +69,8 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// overlap with `follow` (the climbing string's tangent, say), then at every step the one with
 /// the largest overlap with the previous followed mode, among the negative modes if there are
 /// any. Modes with
-/// `|lambda| <= max(1e-12 max |lambda|, soft_factor max |g|)` (free rattlers, residual rattler
-/// contacts) are left alone. Near an index-1 saddle the
+/// `|lambda| <= 1e-12 max |lambda|` (free rattlers) and negative modes above
+/// `-soft_factor max |g|` (residual rattler contacts) are left alone. Near an index-1 saddle the
 /// step is Newton's, so convergence is quadratic. A trust region on the largest coordinate change
 /// (at most `max_step`) shrinks until a step lowers the max force, so every accepted point is
 /// better than the last.
@@ -95,7 +95,10 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
         let s = spectrum(l.hessian(&x));
         hessian_evals += 1;
         let scale = s.values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let cut = (1e-12 * scale).max(p.soft_factor * max_force);
+        let zero = 1e-12 * scale;
+        let cut = zero.max(p.soft_factor * max_force);
+        // Modes left alone: zero modes, and weakly negative ones (residual rattler contacts).
+        let active = |k: usize| s.values[k] > zero || s.values[k] < -cut;
         let overlap = |k: usize| -> f64 {
             s.vectors
                 .column(k)
@@ -124,7 +127,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
         let lf = s.values[f];
         let lambda_p = 0.5 * lf + (0.25 * lf * lf + gk[f] * gk[f]).sqrt();
         let others: Vec<(f64, f64)> = (0..n)
-            .filter(|&k| k != f && s.values[k].abs() > cut)
+            .filter(|&k| k != f && active(k))
             .map(|k| (s.values[k], gk[k]))
             .collect();
         let lambda_n = rfo_shift(&others);
@@ -137,7 +140,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
                 } else {
                     0.0
                 }
-            } else if s.values[k].abs() > cut {
+            } else if active(k) {
                 -gk[k] / (s.values[k] - lambda_n)
             } else {
                 0.0
@@ -151,7 +154,8 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
         if !full.is_finite() || full == 0.0 {
             break;
         }
-        // Trust region on the largest coordinate change: shrink until the step lowers max |g|.
+        // Trust region on the largest coordinate change: shrink until the step lowers |g|.
+        let gnorm = norm(&g);
         loop {
             let length = full.min(trust);
             for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
@@ -170,7 +174,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
                 step = length,
                 "p-rfo step"
             );
-            if m < max_force {
+            if norm(&g_trial) < gnorm {
                 std::mem::swap(&mut x, &mut trial);
                 std::mem::swap(&mut g, &mut g_trial);
                 energy = e;
