@@ -325,6 +325,22 @@ impl HertzDisks {
     }
 }
 
+/// `0` for a finite state and NaN otherwise: added to energies so that a non-finite coordinate
+/// (which fails every overlap test and would silently drop its disk) poisons the result.
+#[inline]
+fn poison(x: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let chunks = x.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..4 {
+            acc[l] += c[l] * 0.0;
+        }
+    }
+    rest.iter()
+        .fold(acc[0] + acc[1] + acc[2] + acc[3], |a, v| a + v * 0.0)
+}
+
 /// `delta^(1/4)` by two square roots (correctly rounded, cheap).
 #[inline]
 fn quarter(delta: f64) -> f64 {
@@ -348,7 +364,7 @@ impl Landscape for HertzDisks {
         });
         let mut wall = 0.0;
         self.for_each_wall(x, |_, _, _, w| wall += w * w);
-        self.kappa * (4.0 / 9.0 * pair + 0.5 * wall)
+        self.kappa * (4.0 / 9.0 * pair + 0.5 * wall) + poison(x)
     }
 
     fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
@@ -356,22 +372,29 @@ impl Landscape for HertzDisks {
         let k = self.kappa;
         let mut pair = 0.0;
         self.for_each_overlap(x, |i, j, dx, dy, r2, s| {
-            let (ux, uy, r) = Self::direction(dx, dy, r2);
+            let r = r2.sqrt();
             let delta = s - r;
             let q = quarter(delta);
             pair += delta * delta * q;
-            let f = k * delta * q; // magnitude of the repulsion, kappa delta^(5/4)
-            grad[2 * i] -= f * ux;
-            grad[2 * i + 1] -= f * uy;
-            grad[2 * j] += f * ux;
-            grad[2 * j + 1] += f * uy;
+            // The repulsion kappa delta^(5/4) along (dx, dy) / r; coincident centres push along +x.
+            let f = k * delta * q;
+            let (fx, fy) = if r > COINCIDENT {
+                let c = f / r;
+                (c * dx, c * dy)
+            } else {
+                (f, 0.0)
+            };
+            grad[2 * i] -= fx;
+            grad[2 * i + 1] -= fy;
+            grad[2 * j] += fx;
+            grad[2 * j + 1] += fy;
         });
         let mut wall = 0.0;
         self.for_each_wall(x, |i, axis, sign, w| {
             wall += w * w;
             grad[2 * i + axis] += sign * k * w;
         });
-        k * (4.0 / 9.0 * pair + 0.5 * wall)
+        k * (4.0 / 9.0 * pair + 0.5 * wall) + poison(x)
     }
 
     /// Pair blocks `+-(k_n u u^T - (f/r)(I - u u^T))` with `k_n = (5/4) kappa delta^(1/4)` and

@@ -72,7 +72,11 @@ pub trait Landscape: Sync {
     }
 }
 
-/// Largest absolute component of a vector (the max-force norm when applied to a gradient).
+/// Largest absolute component of a vector (the max-force norm when applied to a gradient); NaN if
+/// any component is NaN (`f64::max` would silently skip it and report a NaN gradient as zero force).
 pub fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(0.0_f64, |m, a| m.max(a.abs()))
+    v.iter().fold(
+        0.0_f64,
+        |m, a| if a.abs() > m || a.is_nan() { a.abs() } else { m },
+    )
 }

@@ -286,7 +286,7 @@ pub fn climb<L: Landscape + ?Sized>(
         let change = next.max_change(&images);
         images = next;
         let climbing = images.image(ns - 1);
-        if climbing.iter().any(|v| !v.is_finite()) {
+        if change.is_nan() || climbing.iter().any(|v| !v.is_finite()) {
             return finish(
                 StringStop::NonFinite,
                 iterations,
