@@ -166,6 +166,9 @@ impl Job {
             path: path.to_string(),
             message: e.to_string(),
         })?;
+        if !value.is_object() {
+            return Err(field(path, "(top level)", "a job file is a JSON object"));
+        }
         let de = serde_path_to_error::deserialize::<_, JobFile>(&value);
         let file = de.map_err(|e| {
             let at = e.path().to_string();
@@ -284,6 +287,13 @@ impl Job {
         if let Some(t) = p.climb.force_tol {
             positive(path, "params.climb.force_tol", t)?;
         }
+        if !(p.climb.truncation_tol.is_finite() && p.climb.truncation_tol >= 0.0) {
+            return Err(field(
+                path,
+                "params.climb.truncation_tol",
+                "must be a finite number, 0 or above",
+            ));
+        }
         if p.climb.max_iter == 0 {
             return Err(field(path, "params.climb.max_iter", "must be at least 1"));
         }
@@ -323,6 +333,10 @@ impl Job {
         positive(path, "params.descent.step_tol", d.step_tol)?;
         positive(path, "params.descent.handoff_force", d.handoff_force)?;
         positive(path, "params.descent.polish_accept", d.polish_accept)?;
+        positive(path, "params.descent.polish_max_move", d.polish_max_move)?;
+        if let Some(t) = d.flow_tol {
+            positive(path, "params.descent.flow_tol", t)?;
+        }
         if d.images < 3 {
             return Err(field(path, "params.descent.images", "must be at least 3"));
         }

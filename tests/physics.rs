@@ -800,6 +800,7 @@ fn muller_brown_climbing_string_finds_adjacent_saddles() {
         step_tol: 1e-9,
         force_tol: None,
         max_iter: 1_000_000,
+        truncation_tol: 1e-12,
     };
     let kick = 0.15;
     for (k, (m, _)) in MB_MINIMA.iter().enumerate() {

@@ -162,7 +162,7 @@ pub fn status(args: StatusArgs) -> Result<(), CliError> {
     let store = Store::open_read_only(&args.db).map_err(store_error)?;
     let job = store.job().map_err(store_error)?;
     let c = store.counts().map_err(store_error)?;
-    let lease = store.lease().map_err(store_error)?;
+    let lease = store.live_lease().map_err(store_error)?;
     let runs: Vec<_> = store
         .runs()
         .map_err(store_error)?
@@ -182,12 +182,10 @@ pub fn status(args: StatusArgs) -> Result<(), CliError> {
         _ => 0.0,
     };
     let budget = job.explored_minima as i64;
-    let remaining = (budget - c.explored)
-        .max(0)
-        .min(c.explored.max(0) + c.queued + c.claimed);
+    let remaining = (budget - c.explored).max(0).min(c.queued + c.claimed);
     let rate = if wall > 0.0 { c.explored as f64 / wall } else { 0.0 };
     let eta = (rate > 0.0).then(|| remaining as f64 / rate);
-    let running = lease.as_ref().filter(|l| l.3 > 0.0);
+    let running = lease.as_ref();
     if args.json {
         let v = serde_json::json!({
             "job": job.name,
@@ -300,10 +298,21 @@ pub fn sql(args: SqlArgs) -> Result<(), CliError> {
     let mut out = String::new();
     match args.format {
         Format::Json => {
+            // Repeated column names (SELECT m.id, s.id ...) get a suffix, so no column is lost.
+            let mut keys: Vec<String> = Vec::with_capacity(names.len());
+            for n in &names {
+                let mut key = n.clone();
+                let mut k = 2;
+                while keys.contains(&key) {
+                    key = format!("{n}_{k}");
+                    k += 1;
+                }
+                keys.push(key);
+            }
             let list: Vec<serde_json::Value> = rows
                 .iter()
                 .map(|r| {
-                    serde_json::Value::Object(names.iter().cloned().zip(r.iter().map(cell_json)).collect())
+                    serde_json::Value::Object(keys.iter().cloned().zip(r.iter().map(cell_json)).collect())
                 })
                 .collect();
             out = serde_json::to_string_pretty(&list).map_err(|e| CliError::Failure(e.into()))?;

@@ -5,8 +5,10 @@ use crate::config::{self, Configuration};
 use crate::explore::{
     self, Connection, Method, MinimizeParams, MinimumState, Outcome, SearchParams, StringAttempt,
 };
-use crate::model::HertzDisks;
+use crate::model::{HertzDisks, Landscape};
 use crate::numerics::jamming::Jamming;
+use crate::numerics::linalg::eigenvalues;
+use crate::numerics::saddle::count_negative;
 use anyhow::Context;
 use rayon::prelude::*;
 use serde_json::{json, Value};
@@ -107,6 +109,11 @@ fn merge(into: &mut Value, from: Value) {
 }
 
 pub fn minimize(args: MinimizeArgs) -> Result<(), CliError> {
+    if args.from.is_some() && (args.seed.is_some() || args.disks.is_some()) {
+        return Err(CliError::Usage(
+            "--seed and --disks go with --random, not with --from".into(),
+        ));
+    }
     let (disks, x0, seed) = if let Some(from) = &args.from {
         let c = load(from)?;
         (c.disks, c.coords, None)
@@ -202,6 +209,14 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
         return Err(CliError::Usage(format!(
             "{}: not a minimum (max force {:.3e} > {START_MAX_FORCE:e}); run `hydra-batch minimize --from` on it first",
             args.from, start.max_force
+        )));
+    }
+    let negative = count_negative(&eigenvalues(disks.hessian(&start.coords)), p.negative_tol);
+    if negative > 0 {
+        return Err(CliError::Usage(format!(
+            "{}: not a minimum: the Hessian has {negative} negative eigenvalue(s) below -{:e} (a saddle?); \
+             run `hydra-batch minimize --from` on it first",
+            args.from, p.negative_tol
         )));
     }
     let pool = rayon::ThreadPoolBuilder::new()

@@ -10,6 +10,7 @@ mod params;
 pub use params::{DescentParams, HandOff, Method, MinimizeParams, SearchParams};
 
 use crate::model::{max_abs, HertzDisks, Landscape};
+use crate::numerics::flow;
 use crate::numerics::identity::Identity;
 use crate::numerics::jamming::{self, Jamming, Label};
 use crate::numerics::linalg::{dot, eigenvalues, spectrum};
@@ -72,21 +73,42 @@ pub fn random_configuration(disks: &HertzDisks, seed: u64) -> Vec<f64> {
 /// Minimise from `x0` by the chosen method: paper, explicit gradient descent (eqn 6) to max force
 /// `ftol`; fast, FIRE 2.0 then a Newton polish. With `polish`, either ends with a Newton polish.
 pub fn find_minimum(disks: &HertzDisks, x0: &[f64], p: &MinimizeParams) -> Minimized {
-    let first = match p.method {
-        Method::Paper => minimize::gradient_descent(disks, x0, p.dt, p.ftol, p.max_iter),
+    let descend = |x: &[f64], ftol: f64| match p.method {
+        Method::Paper => minimize::gradient_descent(disks, x, p.dt, ftol, p.max_iter),
         Method::Fast => {
             let fire = minimize::FireParams {
                 dt: p.dt,
                 ..Default::default()
             };
-            minimize::fire(disks, x0, fire, p.ftol, p.max_iter)
+            minimize::fire(disks, x, fire, ftol, p.max_iter)
         }
     };
-    if p.polish && first.energy.is_finite() {
-        minimize::newton(disks, &first.x, NewtonTarget::Minimum, 1e-15, 60).after(&first)
-    } else {
-        first
+    let mut best = descend(x0, p.ftol);
+    if p.polish && best.converged {
+        // Newton polish; where it stalls (soft modes of a nearly unjammed state), descend to a
+        // tighter tolerance and polish again. The result is never worse than the descent.
+        let mut ftol = p.ftol;
+        for _ in 0..4 {
+            let polished = minimize::newton(disks, &best.x, NewtonTarget::Minimum, 1e-15, 60);
+            best = if polished.max_force < best.max_force {
+                polished.after(&best)
+            } else {
+                best.after(&polished)
+            };
+            if best.max_force < 1e-13 {
+                break;
+            }
+            ftol *= 0.01;
+            let more = descend(&best.x, ftol);
+            best = if more.max_force < best.max_force {
+                more.after(&best)
+            } else {
+                best.after(&more)
+            };
+        }
+        best.converged = best.max_force < p.ftol;
     }
+    best
 }
 
 /// How one climbing string ended. The list is fixed: the store and the reports rely on it.
@@ -341,6 +363,64 @@ pub fn run_string(
     attempt
 }
 
+/// Energy differences below this do not make a maximum: a millionth of the energy range along the
+/// path (images bunched in a minimum differ by rounding only).
+pub fn transition_tol(e: &[f64]) -> f64 {
+    let (lo, hi) = e.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+        (a.min(v), b.max(v))
+    });
+    1e-6 * (hi - lo).max(0.0)
+}
+
+/// Maxima of the energy along a path, with hysteresis `tol`: a maximum is a rise of more than
+/// `tol` followed by a fall of more than `tol`.
+pub fn count_maxima(e: &[f64], tol: f64) -> usize {
+    let (mut count, mut rising, mut low, mut high) =
+        (0, false, e.first().copied().unwrap_or(0.0), f64::NEG_INFINITY);
+    for &v in e {
+        if rising {
+            if v > high {
+                high = v;
+            } else if v < high - tol {
+                count += 1;
+                rising = false;
+                low = v;
+            }
+        } else if v < low {
+            low = v;
+        } else if v > low + tol {
+            rising = true;
+            high = v;
+        }
+    }
+    count
+}
+
+/// Up to `n` of `points` (always the first and the last), about equally spaced in arc length.
+fn pick_by_arc_length(points: &[Vec<f64>], n: usize) -> Vec<Vec<f64>> {
+    if points.len() <= n {
+        return points.to_vec();
+    }
+    let mut s = vec![0.0; points.len()];
+    for j in 1..points.len() {
+        let d: f64 = points[j]
+            .iter()
+            .zip(&points[j - 1])
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
+        s[j] = s[j - 1] + d.sqrt();
+    }
+    let total = s[points.len() - 1];
+    let mut picked: Vec<usize> = (0..n)
+        .map(|k| {
+            let target = total * k as f64 / (n - 1) as f64;
+            s.partition_point(|&v| v < target).min(points.len() - 1)
+        })
+        .collect();
+    picked.dedup();
+    picked.into_iter().map(|j| points[j].clone()).collect()
+}
+
 /// The path from a saddle down to the minima on both sides.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Connection {
@@ -364,35 +444,16 @@ pub struct Connection {
     pub seconds: f64,
 }
 
-/// Gradient descent (eqn 6) from `x0` that also samples its trajectory every `spacing` of
-/// distance travelled, then the Newton polish if asked.
+/// Descent from `x0` along the gradient flow (eqn 6), sampling the trajectory every `spacing` of
+/// distance travelled: explicit Euler with step `dt` (the paper), or Dormand-Prince 5(4) with
+/// error control (`flow_tol`), which follows the flow closely enough to end in the basin the flow
+/// ends in. With `polish`, each time the max force drops below the hand-off force the Newton
+/// polish is tried; it is accepted only if it converges without moving any disk more than
+/// `polish_max_move` (a Newton step in a soft direction can otherwise carry the state into another
+/// basin), else the descent goes on to a ten times smaller hand-off force.
 fn descend(disks: &HertzDisks, x0: &[f64], d: &DescentParams, spacing: f64) -> (Minimized, Vec<Vec<f64>>) {
-    let mut x = x0.to_vec();
-    let mut g = vec![0.0; x.len()];
-    let mut samples = vec![x.clone()];
-    let mut iterations = 0;
-    let stop_at = if d.polish {
-        d.handoff_force
-    } else {
-        d.step_tol / d.dt
-    };
-    let min = loop {
-        let energy = disks.energy_gradient(&x, &mut g);
-        let max_force = max_abs(&g);
-        let converged = max_force < stop_at;
-        if converged || iterations >= d.max_iter || !energy.is_finite() || !max_force.is_finite() {
-            break Minimized {
-                x: x.clone(),
-                energy,
-                max_force,
-                iterations,
-                force_evals: iterations + 1,
-                hessian_evals: 0,
-                converged,
-            };
-        }
-        x.iter_mut().zip(&g).for_each(|(a, b)| *a -= d.dt * b);
-        iterations += 1;
+    let mut samples = vec![x0.to_vec()];
+    let mut sample = |x: &[f64]| {
         let last = samples.last().expect("one sample");
         let dist: f64 = x
             .iter()
@@ -401,17 +462,93 @@ fn descend(disks: &HertzDisks, x0: &[f64], d: &DescentParams, spacing: f64) -> (
             .sum::<f64>()
             .sqrt();
         if dist >= spacing {
-            samples.push(x.clone());
+            samples.push(x.to_vec());
         }
     };
-    let min = if d.polish && min.energy.is_finite() {
-        let polished = minimize::newton(disks, &min.x, NewtonTarget::Minimum, 1e-15, 60).after(&min);
-        Minimized {
-            converged: polished.max_force < d.polish_accept,
-            ..polished
-        }
+    let mut stop_at = if d.polish {
+        d.handoff_force
     } else {
-        min
+        d.step_tol / d.dt
+    };
+    let mut x = x0.to_vec();
+    let (mut iterations, mut force_evals, mut hessian_evals) = (0u64, 0u64, 0u64);
+    let min = loop {
+        let budget = d.max_iter.saturating_sub(iterations);
+        let stage = match d.flow_tol {
+            Some(tol) => flow::gradient_flow_observed(disks, &x, tol, tol, stop_at, 7 * budget, &mut sample),
+            None => {
+                let mut g = vec![0.0; x.len()];
+                let mut steps = 0;
+                loop {
+                    let energy = disks.energy_gradient(&x, &mut g);
+                    let max_force = max_abs(&g);
+                    if max_force < stop_at || steps >= budget || !energy.is_finite() || !max_force.is_finite()
+                    {
+                        break Minimized {
+                            x: x.clone(),
+                            energy,
+                            max_force,
+                            iterations: steps,
+                            force_evals: steps + 1,
+                            hessian_evals: 0,
+                            converged: max_force < stop_at,
+                        };
+                    }
+                    x.iter_mut().zip(&g).for_each(|(a, b)| *a -= d.dt * b);
+                    steps += 1;
+                    sample(&x);
+                }
+            }
+        };
+        iterations += stage.iterations.max(1);
+        force_evals += stage.force_evals;
+        x.clone_from(&stage.x);
+        if !stage.converged && d.polish && stage.energy.is_finite() {
+            // The flow ran out of budget: typically on the way to an unjammed state, where the
+            // energy falls as a power of time. Finish with FIRE and a polish, kept only if it
+            // stays within 0.01 (the identity tolerance) of where the flow got to.
+            let fire = minimize::fire(disks, &stage.x, minimize::FireParams::default(), 1e-13, 200_000);
+            let polished = minimize::newton(disks, &fire.x, NewtonTarget::Minimum, 1e-15, 60);
+            force_evals += fire.force_evals + polished.force_evals;
+            hessian_evals += polished.hessian_evals;
+            let best = if polished.max_force < fire.max_force {
+                polished
+            } else {
+                fire
+            };
+            let moved = Identity::max_displacement2(&best.x, &stage.x).sqrt();
+            if best.max_force < d.polish_accept && moved <= 0.01 {
+                break Minimized {
+                    iterations,
+                    force_evals,
+                    hessian_evals,
+                    converged: true,
+                    ..best
+                };
+            }
+        }
+        if !stage.converged || !d.polish {
+            break Minimized {
+                iterations,
+                force_evals,
+                hessian_evals,
+                ..stage
+            };
+        }
+        let polished = minimize::newton(disks, &x, NewtonTarget::Minimum, 1e-15, 60);
+        force_evals += polished.force_evals;
+        hessian_evals += polished.hessian_evals;
+        let moved = Identity::max_displacement2(&polished.x, &x).sqrt();
+        if polished.max_force < d.polish_accept && moved <= d.polish_max_move {
+            break Minimized {
+                iterations,
+                force_evals,
+                hessian_evals,
+                converged: true,
+                ..polished
+            };
+        }
+        stop_at *= 0.1;
     };
     if samples.last() != Some(&min.x) {
         samples.push(min.x.clone());
@@ -438,15 +575,29 @@ pub fn connect(
     let t0 = Instant::now();
     let saddle = attempt.saddle.as_ref()?;
     let d = &p.descent;
+    // Push along the unstable mode by `push`; if that point is not below the saddle (Hertz contacts
+    // that barely touch make the saddle's quadratic region tiny, and far from it the landscape is
+    // not quadratic), try ten times larger pushes up to 0.01, then halve from `push`.
     let shift = |sign: f64| -> Vec<f64> {
-        saddle
-            .coords
-            .iter()
-            .zip(&saddle.unstable_mode)
-            .map(|(x, v)| x + sign * d.push * v)
-            .collect()
+        let at = |push: f64| -> Vec<f64> {
+            saddle
+                .coords
+                .iter()
+                .zip(&saddle.unstable_mode)
+                .map(|(x, v)| x + sign * push * v)
+                .collect()
+        };
+        let larger = std::iter::successors(Some(d.push), |p| (p * 10.0 <= 0.010_000_1).then_some(p * 10.0));
+        let smaller = std::iter::successors(Some(d.push * 0.5), |p| (*p > 1e-8).then_some(p * 0.5));
+        // A saddle on a contact that just touches can have no downhill point along the mode on one
+        // side (the energy grows as push^(9/4) there); then start as close to it as tried.
+        larger
+            .chain(smaller)
+            .map(at)
+            .find(|x| disks.energy(x) < saddle.energy)
+            .unwrap_or_else(|| at(1e-8))
     };
-    let spacing = 0.2 * d.push;
+    let spacing = 0.2 * d.push.max(1e-3);
     let (near_min, near_path) = descend(disks, &shift(-1.0), d, spacing);
     let mut iterations = near_min.iterations;
     let mut force_evals = near_min.force_evals;
@@ -479,10 +630,9 @@ pub fn connect(
                 force_evals += run.force_evals;
                 let e = &run.energies;
                 let top = (0..e.len()).max_by(|&a, &b| e[a].total_cmp(&e[b])).unwrap_or(0);
-                let maxima = (1..e.len() - 1)
-                    .filter(|&j| e[j] > e[j - 1] && e[j] >= e[j + 1])
-                    .count();
-                let cut = (top + 1..e.len() - 1).find(|&j| e[j] <= e[j + 1]);
+                let tol = transition_tol(e);
+                let maxima = count_maxima(e, tol);
+                let cut = (top + 1..e.len() - 1).find(|&j| e[j] + tol <= e[j + 1]);
                 match cut {
                     Some(j) if maxima > 1 && cuts < d.max_cuts => {
                         cuts += 1;
@@ -506,13 +656,21 @@ pub fn connect(
         }
     };
     if energies.is_empty() || path.len() != energies.len() {
-        let sampled = Images::from_images(&path);
-        let images = sampled.reparametrise(sampled.len(), d.images);
-        path = images.to_vecs();
+        // Points of the trajectories themselves, about equally spaced in arc length: an
+        // interpolation between the flow's steps would cut corners of a curved valley.
+        path = pick_by_arc_length(&path, d.images);
         energies = path.iter().map(|x| disks.energy(x)).collect();
     }
     let near = characterise(disks, &near_min.x);
     let far = characterise(disks, &far_x);
+    let finite = |m: &MinimumState| m.energy.is_finite() && m.coords.iter().all(|v| v.is_finite());
+    if !finite(&near) || !finite(&far) || path.iter().flatten().any(|v| !v.is_finite()) {
+        tracing::warn!(
+            string = attempt.string,
+            "the descent from a saddle became non-finite; no edge recorded"
+        );
+        return None;
+    }
     let near_is_start = p.identity.same(
         &near.coords,
         &near.jamming.rattlers,
@@ -531,4 +689,32 @@ pub fn connect(
         force_evals,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn maxima_with_hysteresis() {
+        assert_eq!(count_maxima(&[0.0, 1.0, 0.0], 0.1), 1);
+        assert_eq!(count_maxima(&[0.0, 1.0, 0.5, 2.0, 0.0], 0.1), 2);
+        // Rounding-level wiggles in a flat stretch are not maxima.
+        assert_eq!(
+            count_maxima(&[1.0, 1.0 + 1e-15, 1.0, 1.0 + 1e-15, 2.0, 1.5], 1e-6),
+            1
+        );
+        // A path that ends at its top has no maximum.
+        assert_eq!(count_maxima(&[0.0, 1.0, 2.0], 0.1), 0);
+        assert_eq!(count_maxima(&[], 0.1), 0);
+    }
+
+    #[test]
+    fn arc_length_picks_keep_the_ends() {
+        let pts: Vec<Vec<f64>> = (0..100).map(|k| vec![(k as f64).powi(2), 0.0]).collect();
+        let picked = pick_by_arc_length(&pts, 10);
+        assert!(picked.len() <= 10 && picked.len() >= 8);
+        assert_eq!(picked.first(), pts.first());
+        assert_eq!(picked.last(), pts.last());
+    }
 }

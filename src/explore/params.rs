@@ -67,7 +67,8 @@ pub struct HandOff {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DescentParams {
-    /// Push past the saddle (reference code: 0.01).
+    /// Push past the saddle along its unstable mode before descending (reference code: 0.01). A
+    /// push that does not go downhill is grown tenfold up to 0.01, then halved.
     pub push: f64,
     /// Images of the relaxed string (paper mode; twice the climbing images: 60).
     pub images: usize,
@@ -84,6 +85,12 @@ pub struct DescentParams {
     pub handoff_force: f64,
     /// A polished minimum counts as converged below this max force.
     pub polish_accept: f64,
+    /// The polish may move no disk further than this; else the descent goes on first.
+    pub polish_max_move: f64,
+    /// Integrate the single descents with Dormand-Prince 5(4) at this absolute and relative
+    /// tolerance instead of explicit Euler with `dt` (fast mode). `max_iter` then caps steps of
+    /// about 7 evaluations each.
+    pub flow_tol: Option<f64>,
 }
 
 /// Every parameter of a search from one minimum.
@@ -133,6 +140,8 @@ impl SearchParams {
                 polish: false,
                 handoff_force: 1e-6,
                 polish_accept: 1e-12,
+                polish_max_move: 1e-3,
+                flow_tol: None,
             },
         }
     }
@@ -150,6 +159,7 @@ impl SearchParams {
                 images: 16,
                 dt: 0.2,
                 max_iter: 50_000,
+                truncation_tol: 1e-13,
                 ..paper.climb
             },
             kick_rattlers: false,
@@ -163,6 +173,7 @@ impl SearchParams {
             descent: DescentParams {
                 images: 32,
                 polish: true,
+                flow_tol: Some(1e-8),
                 ..paper.descent
             },
             ..paper

@@ -169,7 +169,7 @@ const NEWTON_MAX_STEP: f64 = 0.01;
 /// Newton iteration with the analytic Hessian: `dx = -sum_k (v_k . g) / lambda_k v_k` over the
 /// modes with `|lambda_k| > 1e-12 max |lambda|` (the pseudo-inverse; free rattlers have exact
 /// zero modes). A step is cut to at most 0.01 per coordinate and halved until it lowers
-/// `max |g|`. Stops when the max force is below `ftol` or stops decreasing.
+/// `|g|`. Stops when the max force is below `ftol` or `|g|` stops decreasing.
 pub fn newton<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -211,6 +211,7 @@ pub fn newton<L: Landscape + ?Sized>(
             step.iter_mut().for_each(|a| *a *= NEWTON_MAX_STEP / biggest);
         }
         let mut improved = false;
+        let gnorm = dot(&g, &g);
         for _ in 0..8 {
             for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
                 *t = xa + sa;
@@ -218,7 +219,7 @@ pub fn newton<L: Landscape + ?Sized>(
             let e = l.energy_gradient(&trial, &mut g_trial);
             force_evals += 1;
             let m = max_abs(&g_trial);
-            if m < max_force {
+            if dot(&g_trial, &g_trial) < gnorm {
                 std::mem::swap(&mut x, &mut trial);
                 std::mem::swap(&mut g, &mut g_trial);
                 energy = e;

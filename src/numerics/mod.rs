@@ -5,6 +5,7 @@
 //! routine reports how many gradient evaluations it spent, because cost is what the benchmarks
 //! compare.
 
+pub mod flow;
 pub mod identity;
 pub mod jamming;
 pub mod linalg;

@@ -137,6 +137,12 @@ pub struct ClimbParams {
     pub force_tol: Option<f64>,
     /// Iteration cap (paper: 5e5).
     pub max_iter: u64,
+    /// The energy must fall by more than this between neighbouring images to cut the string.
+    /// Without it, rounding (a rattler's free motion changes the energy by 1e-21) and the first
+    /// image relaxing below an unpolished start (about f^2 / lambda, up to 1e-10 at a start with
+    /// max force 1e-6) cut strings to nothing. 1e-9 is the reference code's choice; fast mode
+    /// starts from polished minima and uses 1e-13.
+    pub truncation_tol: f64,
 }
 
 impl Default for ClimbParams {
@@ -148,6 +154,7 @@ impl Default for ClimbParams {
             step_tol: 1e-7,
             force_tol: None,
             max_iter: 500_000,
+            truncation_tol: 1e-9,
         }
     }
 }
@@ -185,7 +192,8 @@ pub struct StringRun {
 /// Climbing string (eqns 8-10 with dt): from `start` (a minimum, held fixed) towards `end`.
 /// Images `2..N_s-1` follow `phi <- phi - dt grad E`; the last climbs,
 /// `phi_N <- phi_N - dt (grad E - nu (grad E . tau) tau)` with `tau = unit(phi_N - phi_(N-1))`.
-/// At the first image whose energy is below its predecessor's the string is cut there and the
+/// At the first image whose energy is below its predecessor's (by more than `truncation_tol`) the
+/// string is cut there and the
 /// `N_s` images redistributed on what remains (monotonicity). `in_domain` tells when the climbing
 /// image has gone through a wall. Every `check_every` iterations `hand_off(climbing image,
 /// tangent, max force)` may end the climb early.
@@ -240,7 +248,7 @@ pub fn climb<L: Landscape + ?Sized>(
         }
         iterations += 1;
         // Monotonicity: cut at the first decrease.
-        if let Some(j) = (1..ns).find(|&j| energies[j] < energies[j - 1]) {
+        if let Some(j) = (1..ns).find(|&j| energies[j] < energies[j - 1] - p.truncation_tol) {
             truncations += 1;
             if j == 1 {
                 return finish(

@@ -301,6 +301,7 @@ fn explore_loop(
                     max_saddle += 1;
                     pending_saddles.push(KnownState {
                         id: max_saddle,
+                        energy: s.energy,
                         coords: s.coords.clone(),
                         rattlers: s.rattlers.clone(),
                     });
@@ -343,13 +344,14 @@ fn explore_loop(
                         .identity
                         .same(&far.coords, &far.jamming.rattlers, &m.coords, &m.rattlers)
                 })
-                .map(|m| m.id);
-            let to = match found {
-                Some(id) => id,
+                .map(|m| (m.id, m.energy));
+            let (to, to_energy) = match found {
+                Some(known) => known,
                 None => {
                     max_minimum += 1;
                     pending_minima.push(KnownState {
                         id: max_minimum,
+                        energy: far.energy,
                         coords: far.coords.clone(),
                         rattlers: far.jamming.rattlers.clone(),
                     });
@@ -361,7 +363,7 @@ fn explore_loop(
                         start_depth + 1,
                         far.label() == Label::Jammed && c.far_converged && far.max_force <= QUEUE_MAX_FORCE,
                     ));
-                    max_minimum
+                    (max_minimum, far.energy)
                 }
             };
             max_edge += 1;
@@ -371,7 +373,8 @@ fn explore_loop(
                 saddle: saddle_id,
                 to_minimum: to,
                 barrier_forward: s.energy - start_energy,
-                barrier_backward: s.energy - far.energy,
+                // Against the stored minimum (the descent's end is the same state, not the same point).
+                barrier_backward: s.energy - to_energy,
                 near_is_start: c.near_is_start,
                 far_converged: c.far_converged,
                 one_transition_cuts: c.one_transition_cuts,
@@ -382,7 +385,7 @@ fn explore_loop(
             });
         }
         x.seconds = front.started.elapsed().as_secs_f64();
-        store.commit_exploration(who, run, &x)?;
+        store.commit_exploration(who, run, opts.lease_ttl, &x)?;
         last_renewal = Instant::now();
         known_saddles.extend(pending_saddles);
         known_minima.extend(pending_minima);
@@ -400,7 +403,7 @@ fn explore_loop(
             seconds = x.seconds,
             "explored"
         );
-        if opts.stop_after.is_some_and(|n| explored - explored_before >= n) {
+        if explored < budget && opts.stop_after.is_some_and(|n| explored - explored_before >= n) {
             return finish(StopReason::Interrupted, explored);
         }
     }
@@ -554,7 +557,10 @@ pub fn init(db: &Path, job: &Job, job_text: &str) -> Result<InitSummary, InitErr
         })?;
         Ok(())
     };
-    let result = build();
+    let result = build().map_err(|e| match e {
+        InitError::Store(s) => InitError::Store(s.at(db)),
+        other => other,
+    });
     cleanup(&tmp);
     result?;
     Ok(InitSummary {

@@ -71,11 +71,36 @@ pub fn migrate_to(conn: &mut Connection, path: &Path, new: bool, target: i64) ->
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
             .map_err(sqlite(path))?;
         tx.execute_batch(sql).map_err(sqlite(path))?;
+        if k + 1 == 2 {
+            fill_log10(&tx).map_err(sqlite(path))?;
+        }
         tx.pragma_update(None, "application_id", APPLICATION_ID)
             .map_err(sqlite(path))?;
         tx.pragma_update(None, "user_version", (k + 1) as i64)
             .map_err(sqlite(path))?;
         tx.commit().map_err(sqlite(path))?;
+    }
+    Ok(())
+}
+
+/// Migration 2 adds log10 columns; rows written before it get theirs here (the bundled SQLite has
+/// no math functions, so the program computes them).
+fn fill_log10(tx: &rusqlite::Transaction<'_>) -> rusqlite::Result<()> {
+    let log = |v: f64| (v > 0.0 && v.is_finite()).then(|| v.log10());
+    for (table, value, column) in [
+        ("minima", "energy", "log10_energy"),
+        ("saddles", "energy", "log10_energy"),
+        ("edges", "barrier_forward", "log10_barrier_forward"),
+        ("edges", "barrier_backward", "log10_barrier_backward"),
+    ] {
+        let rows: Vec<(i64, f64)> = tx
+            .prepare(&format!("SELECT id, {value} FROM {table} WHERE {column} IS NULL"))?
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<rusqlite::Result<_>>()?;
+        let mut update = tx.prepare(&format!("UPDATE {table} SET {column} = ?2 WHERE id = ?1"))?;
+        for (id, v) in rows {
+            update.execute(rusqlite::params![id, log(v)])?;
+        }
     }
     Ok(())
 }
