@@ -22,5 +22,6 @@ pub mod explore;
 pub mod job;
 pub mod model;
 pub mod numerics;
+pub mod report;
 pub mod runner;
 pub mod store;

@@ -3,6 +3,7 @@
 
 mod batch;
 mod oneshot;
+mod report;
 
 use clap::{Parser, Subcommand};
 
@@ -75,6 +76,10 @@ pub enum Command {
     Status(batch::StatusArgs),
     /// Run a read-only SQL query on a store.
     Sql(batch::SqlArgs),
+    /// Write the paper's figures, a summary and index.html for one or more stores.
+    Report(report::ReportArgs),
+    /// Export a store's network: graphml, gexf, pathsample or csv.
+    Export(report::ExportArgs),
 }
 
 /// Parse, run, and return the exit code. Messages go to stderr, results to stdout.
@@ -95,13 +100,16 @@ pub fn main() -> i32 {
         Command::Resume(args) => batch::run(args, "resume"),
         Command::Status(args) => batch::status(args),
         Command::Sql(args) => batch::sql(args),
+        Command::Report(args) => report::report(args),
+        Command::Export(args) => report::export(args),
     };
     match result {
         Ok(()) => exit::OK,
         Err(e) => {
             match &e {
                 CliError::Usage(m) | CliError::Busy(m) => eprintln!("hydra-batch: error: {m}"),
-                CliError::Failure(err) => eprintln!("hydra-batch: error: {err:#}"),
+                // Library errors carry their causes in their own message.
+                CliError::Failure(err) => eprintln!("hydra-batch: error: {err}"),
                 CliError::Interrupted => {}
             }
             e.code()

@@ -48,19 +48,47 @@ pub enum StoreError {
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error("{path}: {source}")]
-    Sqlite {
-        path: PathBuf,
-        #[source]
-        source: rusqlite::Error,
-    },
+    Sqlite { path: PathBuf, source: rusqlite::Error },
 }
 
 pub type Result<T> = std::result::Result<T, StoreError>;
+
+impl StoreError {
+    /// The same error about another path (init works on a temporary file, the user named another).
+    pub fn at(self, to: &Path) -> Self {
+        let to = to.to_path_buf();
+        match self {
+            StoreError::Missing(_) => StoreError::Missing(to),
+            StoreError::Exists(_) => StoreError::Exists(to),
+            StoreError::NotOurs(_, m) => StoreError::NotOurs(to, m),
+            StoreError::Newer { found, supported, .. } => StoreError::Newer {
+                path: to,
+                found,
+                supported,
+            },
+            StoreError::Pragma {
+                pragma,
+                wanted,
+                found,
+                ..
+            } => StoreError::Pragma {
+                path: to,
+                pragma,
+                wanted,
+                found,
+            },
+            StoreError::Invalid { message, .. } => StoreError::Invalid { path: to, message },
+            StoreError::Sqlite { source, .. } => StoreError::Sqlite { path: to, source },
+            other => other,
+        }
+    }
+}
 
 /// A minimum or saddle as the identity rule needs it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KnownState {
     pub id: i64,
+    pub energy: f64,
     pub coords: Vec<f64>,
     pub rattlers: Vec<bool>,
 }
@@ -145,6 +173,33 @@ pub struct Exploration {
     pub minima: Vec<MinimumRow>,
     pub edges: Vec<EdgeRow>,
     pub seconds: f64,
+}
+
+impl Exploration {
+    /// The first non-finite number about to be stored, if any (SQLite would store NaN as NULL).
+    pub fn non_finite(&self) -> Option<String> {
+        let bad = |v: &f64| !v.is_finite();
+        for m in &self.minima {
+            if bad(&m.energy) || bad(&m.max_force) || m.coords.iter().any(bad) {
+                return Some(format!("value in minimum {}", m.id));
+            }
+        }
+        for sd in &self.saddles {
+            if bad(&sd.energy)
+                || bad(&sd.max_force)
+                || bad(&sd.negative_eigenvalue)
+                || sd.coords.iter().any(bad)
+            {
+                return Some(format!("value in saddle {}", sd.id));
+            }
+        }
+        for d in &self.edges {
+            if bad(&d.barrier_forward) || bad(&d.barrier_backward) || d.path_energies.iter().any(bad) {
+                return Some(format!("value in edge {}", d.id));
+            }
+        }
+        None
+    }
 }
 
 /// Who holds a lease.
@@ -575,20 +630,23 @@ impl Store {
     fn known(&self, table: &str) -> Result<Vec<KnownState>> {
         let mut stmt = self
             .conn
-            .prepare(&format!("SELECT id, coords, rattlers FROM {table} ORDER BY id"))
+            .prepare(&format!(
+                "SELECT id, energy, coords, rattlers FROM {table} ORDER BY id"
+            ))
             .map_err(self.err())?;
         let rows = stmt
             .query_map([], |r| {
                 Ok((
                     r.get::<_, i64>(0)?,
-                    r.get::<_, String>(1)?,
+                    r.get::<_, f64>(1)?,
                     r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
                 ))
             })
             .map_err(self.err())?;
         let mut out = Vec::new();
         for row in rows {
-            let (id, coords, rattlers) = row.map_err(self.err())?;
+            let (id, energy, coords, rattlers) = row.map_err(self.err())?;
             let coords: Vec<f64> = serde_json::from_str(&coords).map_err(|err| StoreError::Invalid {
                 path: self.path.clone(),
                 message: format!("{table} {id}: coords do not parse: {err}"),
@@ -605,6 +663,7 @@ impl Store {
             }
             out.push(KnownState {
                 id,
+                energy,
                 coords,
                 rattlers: mask,
             });
@@ -646,8 +705,20 @@ impl Store {
     }
 
     /// Commit everything one minimum's exploration produced, in one transaction, if this runner
-    /// still holds the lease and the claim.
-    pub fn commit_exploration(&mut self, who: &LeaseOwner, run: i64, x: &Exploration) -> Result<()> {
+    /// still holds the lease and the claim; the same transaction extends the lease by `ttl`.
+    pub fn commit_exploration(
+        &mut self,
+        who: &LeaseOwner,
+        run: i64,
+        ttl: f64,
+        x: &Exploration,
+    ) -> Result<()> {
+        if let Some(what) = x.non_finite() {
+            return Err(StoreError::Invalid {
+                path: self.path.clone(),
+                message: format!("minimum {}: refusing to store a non-finite {what}", x.minimum),
+            });
+        }
         let path = self.path.clone();
         let e = |source| StoreError::Sqlite {
             path: path.clone(),
@@ -766,6 +837,11 @@ impl Store {
             }
         }
         tx.execute(
+            "UPDATE lease SET expires_at = ?1 WHERE id = 1",
+            params![now() + ttl],
+        )
+        .map_err(e)?;
+        tx.execute(
             "UPDATE queue SET state = 'explored', claimed_by = NULL, lease_expires = NULL, run = ?2,
                  seconds = ?3, explored_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
              WHERE minimum = ?1",
@@ -815,7 +891,14 @@ impl Store {
         Ok(counts)
     }
 
-    /// The active lease, if any: (owner, host, pid, seconds left).
+    /// The lease of a runner that is alive: not expired, and not held by a process that is gone.
+    pub fn live_lease(&self) -> Result<Option<(String, String, i64, f64)>> {
+        Ok(self
+            .lease()?
+            .filter(|l| l.3 > 0.0 && !LeaseOwner::is_dead(&l.1, l.2)))
+    }
+
+    /// The lease, if any: (owner, host, pid, seconds left).
     pub fn lease(&self) -> Result<Option<(String, String, i64, f64)>> {
         self.conn
             .query_row(
@@ -850,12 +933,25 @@ impl Store {
 
     /// Run a read-only query: column names and rows. Statements that write are refused.
     pub fn query(&self, sql: &str) -> Result<(Vec<String>, Vec<Vec<Cell>>)> {
+        let invalid = |message: &str| StoreError::Invalid {
+            path: self.path.clone(),
+            message: message.into(),
+        };
+        let mut batch = rusqlite::Batch::new(&self.conn, sql);
+        let mut statements = 0;
+        while batch.next().map_err(self.err())?.is_some() {
+            statements += 1;
+        }
+        match statements {
+            0 => return Err(invalid("the query is empty")),
+            1 => {}
+            _ => return Err(invalid("give one statement at a time")),
+        }
         let mut st = self.conn.prepare(sql).map_err(self.err())?;
         if !st.readonly() {
-            return Err(StoreError::Invalid {
-                path: self.path.clone(),
-                message: "only read-only statements are allowed (SELECT, WITH ..., PRAGMA reads)".into(),
-            });
+            return Err(invalid(
+                "only read-only statements are allowed (SELECT, WITH ..., PRAGMA reads)",
+            ));
         }
         let names: Vec<String> = st.column_names().iter().map(|s| s.to_string()).collect();
         let n = names.len();
@@ -878,6 +974,208 @@ impl Store {
             .query_row("PRAGMA integrity_check", [], |r| r.get(0))
             .map_err(self.err())
     }
+
+    // --- report queries ---
+    // Read-only queries for `report` and `export` (src/report/); nothing in this block writes.
+
+    /// Parse a JSON column of one row, with a message naming the row.
+    fn report_json<T: serde::de::DeserializeOwned>(&self, what: &str, id: i64, text: &str) -> Result<T> {
+        serde_json::from_str(text).map_err(|err| StoreError::Invalid {
+            path: self.path.clone(),
+            message: format!("{what} {id}: does not parse: {err}"),
+        })
+    }
+
+    /// Every minimum in id order. `queue` is true when the minimum is on the to-explore list (in
+    /// any state); [`Store::report_queue_states`] gives the state.
+    pub fn report_minima(&self) -> Result<Vec<MinimumRow>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT m.id, m.energy, m.label, m.max_force, m.contacts, m.min_eigenvalue, m.source,
+                        m.parent, m.depth, q.minimum IS NOT NULL, m.coords, m.rattlers
+                 FROM minima m LEFT JOIN queue q ON q.minimum = m.id ORDER BY m.id",
+            )
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| {
+                let source: String = r.get(6)?;
+                let row = MinimumRow {
+                    id: r.get(0)?,
+                    energy: r.get(1)?,
+                    coords: Vec::new(),
+                    label: r.get(2)?,
+                    max_force: r.get(3)?,
+                    rattlers: Vec::new(),
+                    contacts: r.get::<_, i64>(4)?.max(0) as usize,
+                    min_eigenvalue: r.get(5)?,
+                    source: if source == "start" { "start" } else { "descent" },
+                    parent: r.get(7)?,
+                    depth: r.get(8)?,
+                    queue: r.get(9)?,
+                };
+                Ok((row, r.get::<_, String>(10)?, r.get::<_, String>(11)?))
+            })
+            .map_err(self.err())?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (mut m, coords, rattlers) = row.map_err(self.err())?;
+            m.coords = self.report_json("minimum coords", m.id, &coords)?;
+            m.rattlers = self.report_json("minimum rattlers", m.id, &rattlers)?;
+            out.push(m);
+        }
+        Ok(out)
+    }
+
+    /// The queue state (queued, claimed, explored) of every minimum on the to-explore list.
+    pub fn report_queue_states(&self) -> Result<Vec<(i64, String)>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT minimum, state FROM queue ORDER BY minimum")
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(self.err())?;
+        rows.collect::<std::result::Result<_, _>>().map_err(self.err())
+    }
+
+    /// Every saddle in id order.
+    pub fn report_saddles(&self) -> Result<Vec<SaddleRow>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT id, energy, max_force, hessian_index, negative_eigenvalue, index_reference, minimum,
+                        string_index, coords, rattlers
+                 FROM saddles ORDER BY id",
+            )
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| {
+                let row = SaddleRow {
+                    id: r.get(0)?,
+                    energy: r.get(1)?,
+                    coords: Vec::new(),
+                    max_force: r.get(2)?,
+                    hessian_index: r.get::<_, i64>(3)?.max(0) as usize,
+                    negative_eigenvalue: r.get(4)?,
+                    index_reference: r.get::<_, Option<i64>>(5)?.map(|v| v.max(0) as usize),
+                    rattlers: Vec::new(),
+                    minimum: r.get(6)?,
+                    string_index: r.get::<_, i64>(7)?.max(0) as u64,
+                };
+                Ok((row, r.get::<_, String>(8)?, r.get::<_, String>(9)?))
+            })
+            .map_err(self.err())?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (mut s, coords, rattlers) = row.map_err(self.err())?;
+            s.coords = self.report_json("saddle coords", s.id, &coords)?;
+            s.rattlers = self.report_json("saddle rattlers", s.id, &rattlers)?;
+            out.push(s);
+        }
+        Ok(out)
+    }
+
+    /// Every edge in id order, with its path energies but without its path images (`path` is
+    /// empty: [`Store::report_edge_path`] reads one edge's images).
+    pub fn report_edges(&self) -> Result<Vec<EdgeRow>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT id, from_minimum, saddle, to_minimum, barrier_forward, barrier_backward, near_is_start,
+                        far_converged, one_transition_cuts, descent_iterations, descent_force_evals,
+                        path_energies
+                 FROM edges ORDER BY id",
+            )
+            .map_err(self.err())?;
+        let count = |v: i64| v.max(0) as u64;
+        let rows = st
+            .query_map([], |r| {
+                let row = EdgeRow {
+                    id: r.get(0)?,
+                    from_minimum: r.get(1)?,
+                    saddle: r.get(2)?,
+                    to_minimum: r.get(3)?,
+                    barrier_forward: r.get(4)?,
+                    barrier_backward: r.get(5)?,
+                    near_is_start: r.get(6)?,
+                    far_converged: r.get(7)?,
+                    one_transition_cuts: count(r.get(8)?),
+                    descent_iterations: count(r.get(9)?),
+                    descent_force_evals: count(r.get(10)?),
+                    path: Vec::new(),
+                    path_energies: Vec::new(),
+                };
+                Ok((row, r.get::<_, String>(11)?))
+            })
+            .map_err(self.err())?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (mut e, energies) = row.map_err(self.err())?;
+            e.path_energies = self.report_json("edge path_energies", e.id, &energies)?;
+            out.push(e);
+        }
+        Ok(out)
+    }
+
+    /// The images of one edge's path, from its from_minimum over the saddle to its to_minimum.
+    pub fn report_edge_path(&self, edge: i64) -> Result<Vec<Vec<f64>>> {
+        let text: String = self
+            .conn
+            .query_row("SELECT path FROM edges WHERE id = ?1", params![edge], |r| {
+                r.get(0)
+            })
+            .map_err(self.err())?;
+        self.report_json("edge path", edge, &text)
+    }
+
+    /// The distinct (minimum, saddle) pairs that string attempts reached: every saddle a minimum's
+    /// strings found, new or already known.
+    pub fn report_string_saddles(&self) -> Result<Vec<(i64, i64)>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT DISTINCT minimum, saddle FROM string_attempts WHERE saddle IS NOT NULL
+                 ORDER BY minimum, saddle",
+            )
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(self.err())?;
+        rows.collect::<std::result::Result<_, _>>().map_err(self.err())
+    }
+
+    /// How every string attempt ended: (outcome, strings, force evaluations, seconds), most
+    /// frequent first.
+    pub fn report_outcomes(&self) -> Result<Vec<(String, i64, i64, f64)>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT outcome, COUNT(*), COALESCE(SUM(force_evals), 0), COALESCE(SUM(seconds), 0.0)
+                 FROM string_attempts GROUP BY outcome ORDER BY COUNT(*) DESC, outcome",
+            )
+            .map_err(self.err())?;
+        let rows = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+            .map_err(self.err())?;
+        rows.collect::<std::result::Result<_, _>>().map_err(self.err())
+    }
+
+    /// Wall-clock seconds of every `run` and `resume` (a run that stopped without recording its
+    /// end counts up to its last explored minimum).
+    pub fn report_run_seconds(&self) -> Result<f64> {
+        self.conn
+            .query_row(
+                "SELECT COALESCE(SUM((julianday(COALESCE(r.stopped_at,
+                        (SELECT MAX(explored_at) FROM queue q WHERE q.run = r.id), r.started_at))
+                      - julianday(r.started_at)) * 86400.0), 0.0)
+                 FROM runs r WHERE r.command IN ('run', 'resume')",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(self.err())
+    }
+    // --- end of report queries ---
 }
 
 fn insert_minimum(tx: &rusqlite::Transaction<'_>, m: &MinimumRow) -> rusqlite::Result<()> {

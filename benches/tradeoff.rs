@@ -1,0 +1,401 @@
+//! Run time against error: paper mode and fast mode from the same minima with the same seeds.
+//!
+//! `cargo bench --bench tradeoff` (about a minute on 2 cores; `HYDRA_BENCH_MINIMA` and
+//! `HYDRA_BENCH_STRINGS` change the sample, default 3 minima x 32 strings). Prints a table,
+//! writes `target/tradeoff/tradeoff.json` and `target/tradeoff/time_vs_error.svg`.
+//!
+//! For each method: wall time; force evaluations per verified and per unique saddle; the fraction
+//! of strings that give a verified saddle; the errors of what the method reports (max force at
+//! saddles and far minima, distance and energy difference to the saddle refined to machine
+//! precision by Newton); and whether each descent ends in the minimum that an accurate gradient
+//! flow (Dormand-Prince 5(4), tolerance 1e-11) reaches from the same saddle. "paper (raw)" is what
+//! the paper's own method reports: the converged climbing image before any refinement.
+
+use hydra_batch::explore::{
+    characterise, connect, find_minimum, random_configuration, run_string, string_seed, Connection, Method,
+    MinimizeParams, MinimumState, Outcome, SearchParams, StringAttempt,
+};
+use hydra_batch::model::{max_abs, HertzDisks, Landscape};
+use hydra_batch::numerics::flow::gradient_flow;
+use hydra_batch::numerics::identity::Identity;
+use hydra_batch::numerics::jamming::{self, Label};
+use hydra_batch::numerics::minimize::{newton, NewtonTarget};
+use rayon::prelude::*;
+use serde_json::json;
+use std::time::Instant;
+
+fn env(name: &str, default: usize) -> usize {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The benchmark's minima: the reference minimum, then jammed minima from random starts.
+fn minima(disks: &HertzDisks, count: usize) -> Vec<MinimumState> {
+    let text = std::fs::read_to_string("tests/data/start-minimum.json").expect("reference minimum");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let coords: Vec<f64> = serde_json::from_value(v["coords"].clone()).expect("coords");
+    let mut out = vec![characterise(disks, &coords)];
+    let mp = MinimizeParams::for_method(Method::Fast);
+    let mut seed = 1;
+    while out.len() < count {
+        let m = find_minimum(disks, &random_configuration(disks, seed), &mp);
+        let s = characterise(disks, &m.x);
+        if m.converged && s.label() == Label::Jammed {
+            out.push(s);
+        }
+        seed += 1;
+    }
+    out
+}
+
+#[derive(Default)]
+struct Tally {
+    seconds: f64,
+    string_evals: u64,
+    descent_evals: u64,
+    strings: usize,
+    verified: usize,
+    unique: usize,
+    saddle_force: Vec<f64>,
+    saddle_distance: Vec<f64>,
+    saddle_energy_error: Vec<f64>,
+    minimum_force: Vec<f64>,
+    descents: usize,
+    descents_agree: usize,
+    /// Descents not compared: the accurate flow (or the method) had not converged, as happens on
+    /// the way to an unjammed state, where the energy falls as a power of time.
+    unresolved: usize,
+    near_is_start: usize,
+    barriers: Vec<f64>,
+    /// Unique saddles per minimum, with their coordinates and rattlers (for re-finding).
+    saddles: Vec<Vec<(Vec<f64>, Vec<bool>)>>,
+}
+
+/// The saddle refined to machine precision (Newton to the nearest stationary point).
+fn exact_saddle(disks: &HertzDisks, x: &[f64]) -> (Vec<f64>, f64) {
+    let m = newton(disks, x, NewtonTarget::Stationary, 1e-16, 60);
+    (m.x, m.energy)
+}
+
+/// The minimum the accurate gradient flow reaches from `saddle + sign push v`, polished, with the
+/// smallest push of 1e-5, 1e-4, 1e-3, 1e-2 that goes downhill (Hertz contacts that barely touch
+/// make the saddle's quadratic region tiny), so the flow follows the steepest-descent path out
+/// of the saddle.
+fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign: f64) -> MinimumState {
+    let e = disks.energy(saddle);
+    let x0 = [1e-5, 1e-4, 1e-3, 1e-2]
+        .iter()
+        .map(|push| {
+            saddle
+                .iter()
+                .zip(mode)
+                .map(|(x, v)| x + sign * push * v)
+                .collect::<Vec<f64>>()
+        })
+        .find(|x| disks.energy(x) < e)
+        .unwrap_or_else(|| {
+            saddle
+                .iter()
+                .zip(mode)
+                .map(|(x, v)| x + sign * 1e-2 * v)
+                .collect()
+        });
+    let flow = gradient_flow(disks, &x0, 1e-12, 1e-12, 1e-10, 50_000_000);
+    let polished = newton(disks, &flow.x, NewtonTarget::Minimum, 1e-15, 60);
+    let moved = Identity::max_displacement2(&polished.x, &flow.x).sqrt();
+    characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
+}
+
+fn unstable_mode(disks: &HertzDisks, x: &[f64], tangent: &[f64]) -> Vec<f64> {
+    let s = hydra_batch::numerics::linalg::spectrum(disks.hessian(x));
+    let mut v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
+    if v.iter().zip(tangent).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
+        v.iter_mut().for_each(|a| *a = -*a);
+    }
+    v
+}
+
+fn run_method(disks: &HertzDisks, minima: &[MinimumState], p: &SearchParams, strings: u64) -> (Tally, Tally) {
+    let mut t = Tally::default();
+    let mut raw = Tally::default();
+    let id = Identity::default();
+    for (m, start) in minima.iter().enumerate() {
+        let t0 = Instant::now();
+        let attempts: Vec<StringAttempt> = (0..strings)
+            .into_par_iter()
+            .map(|k| run_string(disks, start, p, k, string_seed(1, m as u64, k)))
+            .collect();
+        let mut unique: Vec<usize> = Vec::new();
+        for (k, a) in attempts.iter().enumerate() {
+            if let (Outcome::Saddle, Some(s)) = (a.outcome, &a.saddle) {
+                let seen = unique.iter().any(|&u| {
+                    let o = attempts[u].saddle.as_ref().expect("saddle");
+                    id.same(&s.coords, &s.rattlers, &o.coords, &o.rattlers)
+                });
+                if !seen {
+                    unique.push(k);
+                }
+            }
+        }
+        let connections: Vec<Option<Connection>> = unique
+            .par_iter()
+            .map(|&k| connect(disks, start, &attempts[k], p))
+            .collect();
+        t.seconds += t0.elapsed().as_secs_f64();
+        t.strings += attempts.len();
+        t.string_evals += attempts.iter().map(|a| a.force_evals).sum::<u64>();
+        t.descent_evals += connections.iter().flatten().map(|c| c.force_evals).sum::<u64>();
+        let verified = attempts.iter().filter(|a| a.outcome == Outcome::Saddle).count();
+        t.verified += verified;
+        t.unique += unique.len();
+        let mut mine = Vec::new();
+        // Errors, and the descent check, per unique saddle (outside the timing).
+        let checks: Vec<_> = unique
+            .par_iter()
+            .zip(&connections)
+            .map(|(&k, c)| {
+                let a = &attempts[k];
+                let s = a.saddle.as_ref().expect("saddle");
+                let (exact, e_exact) = exact_saddle(disks, &s.coords);
+                let images = a.images.as_ref().expect("images");
+                let climbing = images.image(images.len() - 1).to_vec();
+                let mut g = vec![0.0; climbing.len()];
+                let e_raw = disks.energy_gradient(&climbing, &mut g);
+                let mode = unstable_mode(disks, &exact, &s.unstable_mode);
+                let reference = reference_descent(disks, &exact, &mode, 1.0);
+                let resolved = reference.max_force < 1e-9
+                    && c.as_ref().is_some_and(|c| c.far.max_force < 1e-9 || p.method == Method::Paper);
+                let agree = c.as_ref().filter(|_| resolved).map(|c| {
+                    let same =
+                        id.same(&c.far.coords, &c.far.jamming.rattlers, &reference.coords, &reference.jamming.rattlers);
+                    if !same {
+                        eprintln!(
+                            "  descent differs: {:?} mode, method ends {} E={:.6e} F={:.1e}, flow ends {} E={:.6e} F={:.1e}, max disp {:.2e}",
+                            p.method,
+                            c.far.label().as_str(),
+                            c.far.energy,
+                            c.far.max_force,
+                            reference.label().as_str(),
+                            reference.energy,
+                            reference.max_force,
+                            Identity::max_displacement2(&c.far.coords, &reference.coords).sqrt()
+                        );
+                    }
+                    same
+                });
+                (s.clone(), exact, e_exact, climbing, e_raw, max_abs(&g), agree)
+            })
+            .collect();
+        for ((s, exact, e_exact, climbing, e_raw, raw_force, agree), c) in
+            checks.into_iter().zip(&connections)
+        {
+            t.saddle_force.push(s.max_force);
+            t.saddle_distance
+                .push(Identity::max_displacement2(&s.coords, &exact).sqrt());
+            t.saddle_energy_error.push((s.energy - e_exact).abs());
+            raw.saddle_force.push(raw_force);
+            raw.saddle_distance
+                .push(Identity::max_displacement2(&climbing, &exact).sqrt());
+            raw.saddle_energy_error.push((e_raw - e_exact).abs());
+            if let Some(c) = c {
+                t.minimum_force.push(c.far.max_force);
+                t.descents += usize::from(agree.is_some());
+                t.unresolved += usize::from(agree.is_none());
+                t.descents_agree += usize::from(agree == Some(true));
+                t.near_is_start += usize::from(c.near_is_start);
+                t.barriers.push(s.energy - start.energy);
+            }
+            let (r, _) = jamming::rattlers(disks, &s.coords);
+            mine.push((s.coords.clone(), r));
+        }
+        t.saddles.push(mine);
+    }
+    (t, raw)
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[s.len() / 2]
+}
+
+fn max(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(f64::NAN, f64::max)
+}
+
+/// Kolmogorov-Smirnov distance between two samples.
+fn ks(a: &[f64], b: &[f64]) -> f64 {
+    if a.is_empty() || b.is_empty() {
+        return f64::NAN;
+    }
+    let mut all: Vec<f64> = a.iter().chain(b).cloned().collect();
+    all.sort_by(f64::total_cmp);
+    let cdf = |v: &[f64], x: f64| v.iter().filter(|&&y| y <= x).count() as f64 / v.len() as f64;
+    all.iter()
+        .map(|&x| (cdf(a, x) - cdf(b, x)).abs())
+        .fold(0.0, f64::max)
+}
+
+fn svg_plot(points: &[(String, f64, f64)]) -> String {
+    // Log-log scatter: force evaluations per verified saddle against the max force at saddles.
+    let (w, h, pad) = (640.0, 420.0, 70.0);
+    let lx: Vec<f64> = points.iter().map(|p| p.1.log10()).collect();
+    let ly: Vec<f64> = points.iter().map(|p| p.2.max(1e-18).log10()).collect();
+    let (x0, x1) = (
+        lx.iter().cloned().fold(f64::INFINITY, f64::min).floor(),
+        lx.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil(),
+    );
+    let (y0, y1) = (
+        ly.iter().cloned().fold(f64::INFINITY, f64::min).floor(),
+        ly.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil(),
+    );
+    let px = |v: f64| pad + (v - x0) / (x1 - x0).max(1.0) * (w - 2.0 * pad);
+    let py = |v: f64| h - pad - (v - y0) / (y1 - y0).max(1.0) * (h - 2.0 * pad);
+    let mut s = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
+    s += &format!(
+        "<line x1=\"{pad}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n",
+        h - pad,
+        w - pad,
+        h - pad
+    );
+    s += &format!(
+        "<line x1=\"{pad}\" y1=\"{pad}\" x2=\"{pad}\" y2=\"{}\" stroke=\"black\"/>\n",
+        h - pad
+    );
+    for e in (x0 as i32)..=(x1 as i32) {
+        s += &format!(
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">1e{e}</text>\n",
+            px(e as f64),
+            h - pad + 18.0
+        );
+    }
+    for e in (y0 as i32)..=(y1 as i32) {
+        s += &format!(
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{e}</text>\n",
+            pad - 6.0,
+            py(e as f64) + 4.0
+        );
+    }
+    s += &format!(
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">force evaluations per verified saddle</text>\n",
+        w / 2.0,
+        h - 20.0
+    );
+    s += &format!("<text x=\"18\" y=\"{}\" transform=\"rotate(-90 18 {})\" text-anchor=\"middle\">max force at reported saddles</text>\n", h / 2.0, h / 2.0);
+    for (i, p) in points.iter().enumerate() {
+        s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"5\" fill=\"#1f77b4\"/><text x=\"{:.1}\" y=\"{:.1}\">{}</text>\n", px(lx[i]), py(ly[i]), px(lx[i]) + 8.0, py(ly[i]) - 6.0, p.0);
+    }
+    s += "</svg>\n";
+    s
+}
+
+fn main() {
+    let disks = HertzDisks::paper();
+    let n_minima = env("HYDRA_BENCH_MINIMA", 3);
+    let strings = env("HYDRA_BENCH_STRINGS", 32) as u64;
+    let minima = minima(&disks, n_minima);
+    eprintln!(
+        "tradeoff: {n_minima} minima x {strings} strings, {} threads",
+        rayon::current_num_threads()
+    );
+    let (paper, paper_raw) = run_method(&disks, &minima, &SearchParams::paper(), strings);
+    let (fast, _) = run_method(&disks, &minima, &SearchParams::fast(), strings);
+
+    let per = |t: &Tally, n: usize| (t.string_evals + t.descent_evals) as f64 / n.max(1) as f64;
+    // Re-found: paper's unique saddles that fast found too, per minimum.
+    let id = Identity::default();
+    let (mut refound, mut paper_total) = (0, 0);
+    for (ps, fs) in paper.saddles.iter().zip(&fast.saddles) {
+        for (x, r) in ps {
+            paper_total += 1;
+            refound += usize::from(fs.iter().any(|(y, q)| id.same(x, r, y, q)));
+        }
+    }
+    let log = |v: &[f64]| {
+        v.iter()
+            .filter(|b| **b > 0.0)
+            .map(|b| b.log10())
+            .collect::<Vec<_>>()
+    };
+    let ks_barriers = ks(&log(&paper.barriers), &log(&fast.barriers));
+
+    println!(
+        "\n{:<14} {:>8} {:>6} {:>9} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "method",
+        "seconds",
+        "unique",
+        "verified",
+        "evals/verif",
+        "evals/uniq",
+        "F saddle",
+        "dist",
+        "dE",
+        "F minimum",
+        "descents"
+    );
+    let rows: Vec<(&str, &Tally, &Tally)> = vec![
+        ("paper (raw)", &paper, &paper_raw),
+        ("paper", &paper, &paper),
+        ("fast", &fast, &fast),
+    ];
+    let mut plot = Vec::new();
+    let mut json_rows = Vec::new();
+    for (name, t, e) in rows {
+        let mf = if name == "paper (raw)" {
+            &paper.minimum_force
+        } else {
+            &t.minimum_force
+        };
+        println!(
+            "{:<14} {:>8.2} {:>6} {:>4}/{:<4} {:>12.0} {:>12.0} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e} {:>4}/{:<4}",
+            name, t.seconds, t.unique, t.verified, t.strings, per(t, t.verified), per(t, t.unique),
+            max(&e.saddle_force), max(&e.saddle_distance), max(&e.saddle_energy_error), max(mf), t.descents_agree, t.descents
+        );
+        if t.unresolved > 0 {
+            println!(
+                "{:<14} ({} descents not compared: unconverged flow towards an unjammed state)",
+                "", t.unresolved
+            );
+        }
+        plot.push((name.to_string(), per(t, t.verified), max(&e.saddle_force)));
+        json_rows.push(json!({
+            "method": name, "seconds": t.seconds, "strings": t.strings, "verified": t.verified, "unique": t.unique,
+            "string_force_evals": t.string_evals, "descent_force_evals": t.descent_evals,
+            "force_evals_per_verified_saddle": per(t, t.verified), "force_evals_per_unique_saddle": per(t, t.unique),
+            "verified_fraction": t.verified as f64 / t.strings.max(1) as f64,
+            "saddle_max_force": {"max": max(&e.saddle_force), "median": median(&e.saddle_force)},
+            "saddle_distance_to_exact": {"max": max(&e.saddle_distance), "median": median(&e.saddle_distance)},
+            "saddle_energy_error": {"max": max(&e.saddle_energy_error), "median": median(&e.saddle_energy_error)},
+            "minimum_max_force": {"max": max(mf), "median": median(mf)},
+            "descents": t.descents, "descents_agreeing_with_accurate_flow": t.descents_agree, "descents_unresolved": t.unresolved, "near_is_start": t.near_is_start,
+            "unique_saddles_per_minimum": t.saddles.iter().map(|s| s.len()).collect::<Vec<_>>(),
+            "log10_barriers": log(&t.barriers),
+        }));
+    }
+    let ratio = per(&paper, paper.verified) / per(&fast, fast.verified);
+    println!("\nfast vs paper: {ratio:.1}x fewer force evaluations per verified saddle; re-found {refound}/{paper_total} of paper's unique saddles; KS distance of log10 barrier distributions {ks_barriers:.3}");
+    println!(
+        "unique saddles per minimum: paper {:?}, fast {:?}",
+        paper.saddles.iter().map(|s| s.len()).collect::<Vec<_>>(),
+        fast.saddles.iter().map(|s| s.len()).collect::<Vec<_>>()
+    );
+    let dir = std::path::Path::new("target/tradeoff");
+    std::fs::create_dir_all(dir).expect("output dir");
+    let out = json!({
+        "minima": n_minima, "strings_per_minimum": strings, "threads": rayon::current_num_threads(),
+        "methods": json_rows,
+        "fast_vs_paper": {"evals_per_verified_ratio": ratio, "refound": refound, "paper_unique": paper_total, "ks_log10_barriers": ks_barriers},
+    });
+    std::fs::write(
+        dir.join("tradeoff.json"),
+        serde_json::to_string_pretty(&out).expect("json"),
+    )
+    .expect("write json");
+    std::fs::write(dir.join("time_vs_error.svg"), svg_plot(&plot)).expect("write svg");
+    println!("wrote target/tradeoff/tradeoff.json and target/tradeoff/time_vs_error.svg");
+}
