@@ -64,6 +64,10 @@ pub enum Sampling {
     /// Explore from one minimum, then every new jammed minimum in the order found.
     #[default]
     Hydra,
+    /// Draw `random_minima` minima from uniformly random starts, classify them (Fig 2), and
+    /// explore the first `explored_minima` jammed ones independently: minima their saddles lead to
+    /// are stored but not explored.
+    Random,
 }
 
 /// A job file as written by a user.
@@ -81,6 +85,9 @@ struct JobFile {
     start: StartSpec,
     /// Minima to explore.
     explored_minima: u64,
+    /// Minima to draw from random starts (random sampling only).
+    #[serde(default)]
+    random_minima: Option<u64>,
     strings_per_minimum: u64,
     method: Method,
     /// Overrides of the method's parameters (see `SearchParams`), nested like the resolved job.
@@ -99,6 +106,9 @@ pub struct Job {
     pub system: SystemSpec,
     pub start: StartSpec,
     pub explored_minima: u64,
+    /// Minima drawn from random starts (random sampling), from `start.random_seed` on.
+    #[serde(default)]
+    pub random_minima: Option<u64>,
     pub strings_per_minimum: u64,
     pub method: Method,
     pub params: SearchParams,
@@ -196,6 +206,7 @@ impl Job {
             }),
             start: file.start,
             explored_minima: file.explored_minima,
+            random_minima: file.random_minima,
             strings_per_minimum: file.strings_per_minimum,
             method: file.method,
             params: SearchParams {
@@ -254,6 +265,29 @@ impl Job {
                 disks
                     .check_state(c)
                     .map_err(|e| field(path, "start.coords", e.to_string()))?;
+            }
+            _ => {}
+        }
+        match (self.sampling, self.random_minima) {
+            (Sampling::Random, None) => {
+                return Err(field(
+                    path,
+                    "random_minima",
+                    "random sampling needs the number of minima to draw",
+                ))
+            }
+            (Sampling::Random, Some(0)) | (Sampling::Random, Some(100_001..)) => {
+                return Err(field(path, "random_minima", "must be between 1 and 100000"))
+            }
+            (Sampling::Random, _) if self.start.random_seed.is_none() => {
+                return Err(field(
+                    path,
+                    "start",
+                    "random sampling draws from `random_seed` on; give it",
+                ))
+            }
+            (Sampling::Hydra, Some(_)) => {
+                return Err(field(path, "random_minima", "goes with \"sampling\": \"random\""))
             }
             _ => {}
         }

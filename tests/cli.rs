@@ -1125,7 +1125,7 @@ fn bad_input_table() {
 /// from the minimum mostly by rattler motion (see `bug_truncation_at_roundoff_level`). The
 /// reference code ignores decreases above -1e-9 and never cuts at the first two images.
 #[test]
-fn bug_paper_strings_from_paper_minimum_truncate_to_nothing() {
+fn regression_paper_strings_from_paper_minimum_truncate_to_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("paper-min.json");
     let m = run_json(
@@ -1165,7 +1165,7 @@ fn bug_paper_strings_from_paper_minimum_truncate_to_nothing() {
 /// images differ from the minimum mostly by the free motion of a rattler (disk 8 or 14), so their
 /// energy equals the minimum's to round-off. A decrease at round-off level is not a decrease.
 #[test]
-fn bug_truncation_at_roundoff_level() {
+fn regression_truncation_at_roundoff_level() {
     use hydra_batch::explore::{characterise, run_string, string_seed, Outcome, SearchParams};
     use hydra_batch::model::HertzDisks;
     let dir = tempfile::tempdir().unwrap();
@@ -1215,7 +1215,7 @@ fn max_disp_disk(a: &[f64], b: &[f64], i: usize) -> f64 {
 /// seeds 2, 7 stop at 3e-8 and 1e-7, so even the paper's 1e-7 criterion is not always met
 /// after the polish. Exit 1 after printing the JSON; paper mode converges for the same seeds.
 #[test]
-fn bug_fast_minimize_fails_for_most_random_seeds() {
+fn regression_fast_minimize_fails_for_most_random_seeds() {
     let mut failed = Vec::new();
     for seed in 1..=10u64 {
         let s = seed.to_string();
@@ -1243,7 +1243,7 @@ fn bug_fast_minimize_fails_for_most_random_seeds() {
 /// and silently ignored with `--from` (exit 0). Probably clap counts the `--random` flag's
 /// default value `false` as present.
 #[test]
-fn bug_seed_without_random_is_accepted() {
+fn regression_seed_without_random_is_accepted() {
     let dir = tempfile::tempdir().unwrap();
     let (min_file, _) = random_minimum(dir.path());
     for extra in [["--seed", "3"], ["--disks", "5"]] {
@@ -1263,7 +1263,7 @@ fn bug_seed_without_random_is_accepted() {
 /// because its unstable mode is carried by disks that are rattlers at the saddle (model.md
 /// section 4), so only the full Hessian shows it is not a minimum.
 #[test]
-fn bug_saddles_accepts_a_saddle_as_start() {
+fn regression_saddles_accepts_a_saddle_as_start() {
     let dir = tempfile::tempdir().unwrap();
     let (min_file, _) = random_minimum(dir.path());
     let out_file = dir.path().join("s.json");
@@ -1308,7 +1308,7 @@ fn bug_saddles_accepts_a_saddle_as_start() {
 /// false, so the recorded edge start -> far is not an edge of the landscape), and the reported
 /// path rises 3.6 % above the saddle.
 #[test]
-fn bug_fast_connect_pushes_uphill() {
+fn regression_fast_connect_pushes_uphill() {
     let dir = tempfile::tempdir().unwrap();
     let (min_file, _) = random_minimum(dir.path());
     let out_file = dir.path().join("s.json");

@@ -403,7 +403,7 @@ fn reference_kicks_reproduce_the_reference_strings() {
 /// differing from the start only by the free motion of rattler 13. The same cut ends 22-34 of 128
 /// paper-mode strings from this minimum, e.g. 16 of 48 kick angles of disk 14.
 #[test]
-fn bug_rattler_kick_is_cut_to_nothing_by_roundoff() {
+fn regression_rattler_kick_is_cut_to_nothing_by_roundoff() {
     let r = data("reference-32-strings.json");
     let disks = HertzDisks::paper();
     let x0 = vecf(&r["start"]["coords"]);

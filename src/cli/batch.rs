@@ -80,16 +80,30 @@ pub fn init(args: InitArgs) -> Result<(), CliError> {
         InitError::Job(m) => CliError::Usage(format!("{path}: {m}")),
         other => CliError::Failure(other.into()),
     })?;
-    eprintln!(
-        "created {} for job {:?}: start minimum E = {:.6e} ({}, {} rattlers, max force {:.1e}); next: hydra-batch run --db {}",
-        args.db.display(),
-        job.name,
-        summary.energy,
-        summary.label,
-        summary.rattlers,
-        summary.max_force,
-        args.db.display()
-    );
+    if job.sampling == crate::job::Sampling::Random {
+        eprintln!(
+            "created {} for job {:?}: {} distinct minima from {} random starts, {} jammed and queued; \
+             next: hydra-batch run --db {}",
+            args.db.display(),
+            job.name,
+            summary.minima,
+            job.random_minima.unwrap_or(0),
+            summary.jammed,
+            args.db.display()
+        );
+    } else {
+        eprintln!(
+            "created {} for job {:?}: start minimum E = {:.6e} ({}, {} rattlers, max force {:.1e}); next: \
+             hydra-batch run --db {}",
+            args.db.display(),
+            job.name,
+            summary.energy,
+            summary.label,
+            summary.rattlers,
+            summary.max_force,
+            args.db.display()
+        );
+    }
     Ok(())
 }
 

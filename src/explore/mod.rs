@@ -451,9 +451,20 @@ pub struct Connection {
 /// polish is tried; it is accepted only if it converges without moving any disk more than
 /// `polish_max_move` (a Newton step in a soft direction can otherwise carry the state into another
 /// basin), else the descent goes on to a ten times smaller hand-off force.
-fn descend(disks: &HertzDisks, x0: &[f64], d: &DescentParams, spacing: f64) -> (Minimized, Vec<Vec<f64>>) {
+fn descend(
+    disks: &HertzDisks,
+    x0: &[f64],
+    d: &DescentParams,
+    spacing: f64,
+    arrived: &dyn Fn(&[f64]) -> bool,
+) -> (Minimized, Vec<Vec<f64>>, bool) {
     let mut samples = vec![x0.to_vec()];
-    let mut sample = |x: &[f64]| {
+    let there = std::cell::Cell::new(false);
+    let mut sample = |x: &[f64]| -> bool {
+        if arrived(x) {
+            there.set(true);
+            return false;
+        }
         let last = samples.last().expect("one sample");
         let dist: f64 = x
             .iter()
@@ -464,6 +475,7 @@ fn descend(disks: &HertzDisks, x0: &[f64], d: &DescentParams, spacing: f64) -> (
         if dist >= spacing {
             samples.push(x.to_vec());
         }
+        true
     };
     let mut stop_at = if d.polish {
         d.handoff_force
@@ -496,18 +508,37 @@ fn descend(disks: &HertzDisks, x0: &[f64], d: &DescentParams, spacing: f64) -> (
                     }
                     x.iter_mut().zip(&g).for_each(|(a, b)| *a -= d.dt * b);
                     steps += 1;
-                    sample(&x);
+                    if !sample(&x) {
+                        let energy = disks.energy_gradient(&x, &mut g);
+                        break Minimized {
+                            x: x.clone(),
+                            energy,
+                            max_force: max_abs(&g),
+                            iterations: steps,
+                            force_evals: steps + 2,
+                            hessian_evals: 0,
+                            converged: false,
+                        };
+                    }
                 }
             }
         };
         iterations += stage.iterations.max(1);
         force_evals += stage.force_evals;
         x.clone_from(&stage.x);
+        if there.get() {
+            break Minimized {
+                iterations,
+                force_evals,
+                hessian_evals,
+                ..stage
+            };
+        }
         if !stage.converged && d.polish && stage.energy.is_finite() {
             // The flow ran out of budget: typically on the way to an unjammed state, where the
             // energy falls as a power of time. Finish with FIRE and a polish, kept only if it
             // stays within 0.01 (the identity tolerance) of where the flow got to.
-            let fire = minimize::fire(disks, &stage.x, minimize::FireParams::default(), 1e-13, 200_000);
+            let fire = minimize::fire(disks, &stage.x, minimize::FireParams::default(), 1e-13, 20_000);
             let polished = minimize::newton(disks, &fire.x, NewtonTarget::Minimum, 1e-15, 60);
             force_evals += fire.force_evals + polished.force_evals;
             hessian_evals += polished.hessian_evals;
@@ -553,7 +584,7 @@ fn descend(disks: &HertzDisks, x0: &[f64], d: &DescentParams, spacing: f64) -> (
     if samples.last() != Some(&min.x) {
         samples.push(min.x.clone());
     }
-    (min, samples)
+    (min, samples, there.get())
 }
 
 /// Follow a verified saddle down to the minimum on its far side (model.md section 5).
@@ -598,13 +629,25 @@ pub fn connect(
             .unwrap_or_else(|| at(1e-8))
     };
     let spacing = 0.2 * d.push.max(1e-3);
-    let (near_min, near_path) = descend(disks, &shift(-1.0), d, spacing);
+    // The near side only has to show that it leads back to the start: it stops as soon as every
+    // non-rattler of the start is within the identity tolerance of its place there.
+    let start_disks: Vec<usize> = start.jamming.non_rattlers();
+    let home = |x: &[f64]| {
+        start_disks.iter().all(|&i| {
+            let (dx, dy) = (
+                x[2 * i] - start.coords[2 * i],
+                x[2 * i + 1] - start.coords[2 * i + 1],
+            );
+            dx * dx + dy * dy < p.identity.tol
+        })
+    };
+    let (near_min, near_path, near_home) = descend(disks, &shift(-1.0), d, spacing, &home);
     let mut iterations = near_min.iterations;
     let mut force_evals = near_min.force_evals;
     let mut cuts = 0;
     let (far_x, far_converged, mut path, mut energies) = match p.method {
         Method::Fast => {
-            let (far_min, far_path) = descend(disks, &shift(1.0), d, spacing);
+            let (far_min, far_path, _) = descend(disks, &shift(1.0), d, spacing, &|_| false);
             iterations += far_min.iterations;
             force_evals += far_min.force_evals;
             let mut path: Vec<Vec<f64>> = near_path.into_iter().rev().collect();
@@ -671,12 +714,13 @@ pub fn connect(
         );
         return None;
     }
-    let near_is_start = p.identity.same(
-        &near.coords,
-        &near.jamming.rattlers,
-        &start.coords,
-        &start.jamming.rattlers,
-    );
+    let near_is_start = (near_home && !start_disks.is_empty())
+        || p.identity.same(
+            &near.coords,
+            &near.jamming.rattlers,
+            &start.coords,
+            &start.jamming.rattlers,
+        );
     Some(Connection {
         far,
         far_converged,

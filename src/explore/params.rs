@@ -172,6 +172,7 @@ impl SearchParams {
             }),
             descent: DescentParams {
                 images: 32,
+                max_iter: 30_000,
                 polish: true,
                 flow_tol: Some(1e-8),
                 ..paper.descent

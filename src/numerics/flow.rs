@@ -60,10 +60,11 @@ pub fn gradient_flow<L: Landscape + ?Sized>(
     ftol: f64,
     max_evals: u64,
 ) -> Minimized {
-    gradient_flow_observed(l, x0, atol, rtol, ftol, max_evals, &mut |_| {})
+    gradient_flow_observed(l, x0, atol, rtol, ftol, max_evals, &mut |_| true)
 }
 
-/// [`gradient_flow`] calling `observe(x)` after every accepted step.
+/// [`gradient_flow`] calling `observe(x)` after every accepted step; it stops (not converged) when
+/// `observe` returns false.
 pub fn gradient_flow_observed<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -71,7 +72,7 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
     rtol: f64,
     ftol: f64,
     max_evals: u64,
-    observe: &mut dyn FnMut(&[f64]),
+    observe: &mut dyn FnMut(&[f64]) -> bool,
 ) -> Minimized {
     let n = x0.len();
     let mut x = x0.to_vec();
@@ -128,7 +129,18 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
             let last = k[6].clone();
             k[0] = last;
             steps += 1;
-            observe(&x);
+            if !observe(&x) {
+                let max_force = max_abs(&k[0]);
+                return Minimized {
+                    x,
+                    energy,
+                    max_force,
+                    iterations: steps,
+                    force_evals: evals,
+                    hessian_evals: 0,
+                    converged: max_force < ftol,
+                };
+            }
         }
         // Standard controller with safety factor 0.9, growth limited to [0.2, 5].
         let factor = if err.is_infinite() {

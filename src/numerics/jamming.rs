@@ -30,6 +30,13 @@ impl Label {
     }
 }
 
+impl Label {
+    /// The static name of a label given by name ("unstable" for anything unknown).
+    pub fn from_str_static(s: &str) -> &'static str {
+        s.parse::<Label>().map_or("unstable", Label::as_str)
+    }
+}
+
 impl std::str::FromStr for Label {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

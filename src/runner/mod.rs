@@ -9,9 +9,10 @@
 //! interrupted.
 
 use crate::explore::{self, MinimumState, Outcome, StringAttempt};
-use crate::job::Job;
+use crate::job::{Job, Sampling};
 use crate::model::HertzDisks;
 use crate::numerics::jamming::Label;
+use crate::numerics::minimize::Minimized;
 use crate::store::{
     AttemptRow, EdgeRow, Exploration, KnownState, LeaseOwner, MinimumRow, SaddleRow, Store, StoreError,
 };
@@ -361,7 +362,10 @@ fn explore_loop(
                         "descent",
                         Some(front.id),
                         start_depth + 1,
-                        far.label() == Label::Jammed && c.far_converged && far.max_force <= QUEUE_MAX_FORCE,
+                        job.sampling == Sampling::Hydra
+                            && far.label() == Label::Jammed
+                            && c.far_converged
+                            && far.max_force <= QUEUE_MAX_FORCE,
                     ));
                     (max_minimum, far.energy)
                 }
@@ -450,8 +454,49 @@ pub fn minimum_row(
         source,
         parent,
         depth,
+        sample: None,
         queue,
     }
+}
+
+/// The minima of random sampling: `count` draws from uniformly random starts (seeds `seed`,
+/// `seed + 1`, ...), each minimised with the job's method, duplicates (by the identity rule) kept
+/// once. Jammed, converged ones are queued; the job's budget decides how many are explored.
+pub fn random_minima(job: &Job, disks: &HertzDisks, seed: u64, count: u64) -> (Vec<MinimumRow>, u64) {
+    let mp = explore::MinimizeParams::for_method(job.method);
+    let drawn: Vec<(Minimized, MinimumState)> = (0..count)
+        .into_par_iter()
+        .map(|t| {
+            let m = explore::find_minimum(
+                disks,
+                &explore::random_configuration(disks, seed.wrapping_add(t)),
+                &mp,
+            );
+            let state = explore::characterise(disks, &m.x);
+            (m, state)
+        })
+        .collect();
+    let evals = drawn.iter().map(|(m, _)| m.force_evals).sum();
+    let mut rows: Vec<MinimumRow> = Vec::new();
+    for (t, (m, state)) in drawn.iter().enumerate() {
+        if !state.energy.is_finite() {
+            continue;
+        }
+        let r = &state.jamming.rattlers;
+        let duplicate = rows.iter().any(|row| {
+            let mut mask = vec![false; row.coords.len() / 2];
+            row.rattlers.iter().for_each(|&i| mask[i] = true);
+            job.params.identity.same(&state.coords, r, &row.coords, &mask)
+        });
+        if duplicate {
+            continue;
+        }
+        let queue = m.converged && state.label() == Label::Jammed;
+        let mut row = minimum_row(rows.len() as i64 + 1, state, "start", None, 0, queue);
+        row.sample = Some(t as u64);
+        rows.push(row);
+    }
+    (rows, evals)
 }
 
 /// What `init` did.
@@ -464,6 +509,9 @@ pub struct InitSummary {
     /// The random seed whose minimum was jammed (random starts only).
     pub start_seed: Option<u64>,
     pub force_evals: u64,
+    /// Start minima stored (1, or the distinct random draws) and how many of them are queued.
+    pub minima: usize,
+    pub jammed: usize,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -526,7 +574,40 @@ pub fn init(db: &Path, job: &Job, job_text: &str) -> Result<InitSummary, InitErr
         return Err(StoreError::Exists(db.to_path_buf()).into());
     }
     let disks = job.disks().map_err(InitError::Job)?;
-    let (state, start_seed, force_evals) = start_minimum(job, &disks).map_err(InitError::Job)?;
+    let (starts, summary) = match (job.sampling, job.random_minima) {
+        (Sampling::Random, Some(count)) => {
+            let seed = job.start.random_seed.unwrap_or(0);
+            let (rows, force_evals) = random_minima(job, &disks, seed, count);
+            let first = rows
+                .first()
+                .ok_or_else(|| InitError::Job("no finite minimum was drawn".into()))?;
+            let summary = InitSummary {
+                energy: first.energy,
+                label: Label::from_str_static(&first.label),
+                rattlers: first.rattlers.len(),
+                max_force: first.max_force,
+                start_seed: Some(seed),
+                force_evals,
+                minima: rows.len(),
+                jammed: rows.iter().filter(|r| r.queue).count(),
+            };
+            (rows, summary)
+        }
+        _ => {
+            let (state, start_seed, force_evals) = start_minimum(job, &disks).map_err(InitError::Job)?;
+            let summary = InitSummary {
+                energy: state.energy,
+                label: state.label().as_str(),
+                rattlers: state.jamming.rattler_indices().len(),
+                max_force: state.max_force,
+                start_seed,
+                force_evals,
+                minima: 1,
+                jammed: 1,
+            };
+            (vec![minimum_row(1, &state, "start", None, 0, true)], summary)
+        }
+    };
     let name = db
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -541,7 +622,7 @@ pub fn init(db: &Path, job: &Job, job_text: &str) -> Result<InitSummary, InitErr
         let mut store = Store::create(&tmp, job, job_text)?;
         let who = LeaseOwner::this_process();
         let run = store.begin_run(&who, "init", 1, 60.0)?;
-        store.insert_start(&minimum_row(1, &state, "start", None, 0, true))?;
+        store.insert_start(&starts)?;
         store.end_run(&who, run, "initialised")?;
         store.close()?;
         // A hard link never replaces an existing file.
@@ -563,12 +644,5 @@ pub fn init(db: &Path, job: &Job, job_text: &str) -> Result<InitSummary, InitErr
     });
     cleanup(&tmp);
     result?;
-    Ok(InitSummary {
-        energy: state.energy,
-        label: state.label().as_str(),
-        rattlers: state.jamming.rattler_indices().len(),
-        max_force: state.max_force,
-        start_seed,
-        force_evals,
-    })
+    Ok(summary)
 }

@@ -107,6 +107,8 @@ pub struct MinimumRow {
     pub source: &'static str,
     pub parent: Option<i64>,
     pub depth: i64,
+    /// The draw index of a minimum from a random start (random sampling), else None.
+    pub sample: Option<u64>,
     /// Put it on the to-explore list.
     pub queue: bool,
 }
@@ -453,8 +455,8 @@ impl Store {
             .map_err(self.err())
     }
 
-    /// Insert the start minimum (id 1, depth 0) and queue it if jammed.
-    pub fn insert_start(&mut self, m: &MinimumRow) -> Result<()> {
+    /// Insert the start minima (depth 0) in one transaction, queued as their rows say.
+    pub fn insert_start(&mut self, minima: &[MinimumRow]) -> Result<()> {
         let tx = self
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)
@@ -462,10 +464,12 @@ impl Store {
                 path: self.path.clone(),
                 source,
             })?;
-        insert_minimum(&tx, m).map_err(|source| StoreError::Sqlite {
-            path: self.path.clone(),
-            source,
-        })?;
+        for m in minima {
+            insert_minimum(&tx, m).map_err(|source| StoreError::Sqlite {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
         tx.commit().map_err(|source| StoreError::Sqlite {
             path: self.path.clone(),
             source,
@@ -993,7 +997,7 @@ impl Store {
             .conn
             .prepare(
                 "SELECT m.id, m.energy, m.label, m.max_force, m.contacts, m.min_eigenvalue, m.source,
-                        m.parent, m.depth, q.minimum IS NOT NULL, m.coords, m.rattlers
+                        m.parent, m.depth, q.minimum IS NOT NULL, m.coords, m.rattlers, m.sample
                  FROM minima m LEFT JOIN queue q ON q.minimum = m.id ORDER BY m.id",
             )
             .map_err(self.err())?;
@@ -1012,6 +1016,7 @@ impl Store {
                     source: if source == "start" { "start" } else { "descent" },
                     parent: r.get(7)?,
                     depth: r.get(8)?,
+                    sample: r.get::<_, Option<i64>>(12)?.map(|v| v as u64),
                     queue: r.get(9)?,
                 };
                 Ok((row, r.get::<_, String>(10)?, r.get::<_, String>(11)?))
@@ -1181,8 +1186,8 @@ impl Store {
 fn insert_minimum(tx: &rusqlite::Transaction<'_>, m: &MinimumRow) -> rusqlite::Result<()> {
     tx.prepare_cached(
         "INSERT INTO minima (id, energy, coords, label, max_force, rattlers, n_rattlers, contacts,
-             min_eigenvalue, source, parent, depth, log10_energy)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
+             min_eigenvalue, source, parent, depth, log10_energy, sample)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
     )?
     .execute(params![
         m.id,
@@ -1198,6 +1203,7 @@ fn insert_minimum(tx: &rusqlite::Transaction<'_>, m: &MinimumRow) -> rusqlite::R
         m.parent,
         m.depth,
         log10(m.energy),
+        m.sample.map(|v| v as i64),
     ])?;
     if m.queue {
         tx.prepare_cached("INSERT INTO queue (minimum, state) VALUES (?1, 'queued')")?

@@ -11,6 +11,7 @@ pub const APPLICATION_ID: i64 = 0x4859_4452;
 const MIGRATIONS: &[&str] = &[
     include_str!("../../migrations/0001_init.sql"),
     include_str!("../../migrations/0002_views.sql"),
+    include_str!("../../migrations/0003_random.sql"),
 ];
 
 /// The schema version this program writes.
