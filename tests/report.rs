@@ -4,7 +4,9 @@
 //! the store's counts), every export format against SQL counts (GraphML and GEXF also through
 //! python3 + networkx when available), and the refusals (exit code 2, nothing changed): a
 //! missing store, an --out that is neither empty nor a previous report or export, an --out that
-//! is the store. The store itself is never written.
+//! is the store. The store itself is never written. A second store of random sampling
+//! (tests/data/random-tiny.json: 12 random draws, 2 of them explored with 6 strings) is reported
+//! together with the hydra store for Fig 2 and 7a-b.
 
 use rusqlite::{Connection, OpenFlags};
 use std::path::{Path, PathBuf};
@@ -53,6 +55,24 @@ fn store() -> &'static Path {
         std::fs::create_dir_all(&dir).expect("temp dir");
         let db = dir.join("tiny.db");
         let init = hydra(&["init", "--job", s(&job()), "--db", s(&db)]);
+        assert_eq!(init.code, Some(0), "init: {}", init.stderr);
+        let run = hydra(&["run", "--db", s(&db), "--quiet"]);
+        assert_eq!(run.code, Some(0), "run: {}", run.stderr);
+        db
+    })
+}
+
+/// A store of random sampling (tests/data/random-tiny.json), explored once for all tests.
+fn random_store() -> &'static Path {
+    static STORE: OnceLock<PathBuf> = OnceLock::new();
+    STORE.get_or_init(|| {
+        let dir =
+            Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("report-random-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let db = dir.join("random-tiny.db");
+        let job = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/random-tiny.json");
+        let init = hydra(&["init", "--job", s(&job), "--db", s(&db)]);
         assert_eq!(init.code, Some(0), "init: {}", init.stderr);
         let run = hydra(&["run", "--db", s(&db), "--quiet"]);
         assert_eq!(run.code, Some(0), "run: {}", run.stderr);
@@ -175,6 +195,15 @@ fn report_draws_every_figure_as_png_and_svg_with_a_page_and_a_summary() {
         "{missing:?}"
     );
     assert!(index.contains("random"), "the page says why Fig 2 is missing");
+    for m in summary["missing"].as_array().unwrap() {
+        if m["id"] == "fig02" || m["id"] == "fig07ab" {
+            let produce = m["produce"].as_str().unwrap();
+            assert!(
+                produce.contains("jobs/random.json") && produce.contains("hydra-batch report"),
+                "{produce}"
+            );
+        }
+    }
     assert!(
         index.contains("strings_per_minimum"),
         "the page says how to produce Fig 6"
@@ -235,6 +264,140 @@ fn report_over_several_stores_has_per_store_figures() {
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
+}
+
+#[test]
+fn report_of_a_hydra_and_a_random_store_draws_fig2_and_fig7ab() {
+    let (hydra_db, random_db) = (store(), random_store());
+    let before = (digest(hydra_db), digest(random_db));
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("both");
+    let r = hydra(&[
+        "report",
+        "--db",
+        s(hydra_db),
+        "--db",
+        s(random_db),
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(r.code, Some(0), "report: {}", r.stderr);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let index = std::fs::read_to_string(out.join("index.html")).unwrap();
+    let figures = summary["figures"].as_array().unwrap();
+    let figure = |id: &str| figures.iter().find(|f| f["id"] == id);
+    let files: Vec<&str> = summary["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    for id in ["fig02", "fig07ab", "fig05a"] {
+        let f = figure(id).unwrap_or_else(|| panic!("{id} not drawn: {:?}", summary["missing"]));
+        let (svg, png) = (f["svg"].as_str().unwrap(), f["png"].as_str().unwrap());
+        assert_eq!(
+            (svg, png),
+            (
+                format!("figures/{id}.svg").as_str(),
+                format!("figures/{id}.png").as_str()
+            )
+        );
+        let (w, h) = png_size(&out.join(png));
+        assert!(w >= 400 && h >= 300, "{png}: {w}x{h}");
+        let text = std::fs::read_to_string(out.join(svg)).unwrap();
+        assert!(
+            text.contains("<svg") && text.trim_end().ends_with("</svg>"),
+            "{svg}"
+        );
+        assert!(
+            files.contains(&svg) && files.contains(&png),
+            "{id} not listed in files"
+        );
+        assert!(
+            index.contains(&format!("src=\"{svg}\"")),
+            "index.html does not show {svg}"
+        );
+    }
+    let missing: Vec<&str> = summary["missing"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["id"].as_str().unwrap())
+        .collect();
+    assert!(
+        !missing.contains(&"fig02") && !missing.contains(&"fig07ab"),
+        "{missing:?}"
+    );
+    // Fig 2 counts the random draws, Fig 7a-b the edges out of the explored draws.
+    assert_eq!(
+        figure("fig02").unwrap()["points"],
+        sql_count(random_db, "SELECT COUNT(*) FROM minima WHERE sample IS NOT NULL")
+    );
+    assert_eq!(
+        figure("fig07ab").unwrap()["points"],
+        sql_count(
+            random_db,
+            "SELECT COUNT(*) FROM edges e JOIN minima m ON m.id = e.from_minimum \
+             JOIN queue q ON q.minimum = m.id AND q.state = 'explored' \
+             WHERE m.sample IS NOT NULL AND e.barrier_forward > 0 AND e.barrier_backward > 0"
+        )
+    );
+    let floppy = sql_count(
+        random_db,
+        "SELECT COUNT(*) FROM minima WHERE sample IS NOT NULL AND label = 'floppy' AND energy < 1e-20",
+    );
+    if floppy > 0 {
+        let caption = figure("fig02").unwrap()["caption"].as_str().unwrap();
+        assert!(caption.contains("E < 1e-20"), "{caption}");
+    }
+    // Fig 5a names each store's sampling.
+    let caption = figure("fig05a").unwrap()["caption"].as_str().unwrap();
+    assert!(
+        caption.contains("hydra: ") && caption.contains("random: "),
+        "{caption}"
+    );
+    // The random store has no network picture, only a note; the hydra store keeps its own.
+    assert!(figure("fig04-s1").is_some() && figure("fig08-s1").is_some());
+    assert!(figure("fig04-s2").is_none() && figure("fig08-s2").is_none());
+    assert!(missing.contains(&"fig04-s2"), "{missing:?}");
+    assert!(figure("fig07cd-s1").is_some() && figure("fig07cd-s2").is_none());
+    // The summary and the page say which sampling each store used.
+    let stores = summary["stores"].as_array().unwrap();
+    assert_eq!(stores[0]["sampling"], "hydra");
+    assert_eq!(stores[1]["sampling"], "random");
+    assert_eq!(
+        stores[1]["random_minima"],
+        sql_count(random_db, "SELECT COUNT(*) FROM minima WHERE sample IS NOT NULL")
+    );
+    assert!(index.contains("<th>sampling</th>"), "no sampling row");
+    assert!(index.contains("<td>random: ") && index.contains("<td>hydra: "));
+    assert_eq!(
+        (digest(hydra_db), digest(random_db)),
+        before,
+        "the report wrote into a store"
+    );
+}
+
+#[test]
+fn report_reads_a_store_from_before_random_sampling() {
+    // A schema-2 store has no minima.sample column; a report opens it read-only (no migration).
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("old.db");
+    std::fs::copy(store(), &old).unwrap();
+    {
+        let conn = Connection::open(&old).unwrap();
+        conn.execute_batch("ALTER TABLE minima DROP COLUMN sample; PRAGMA user_version = 2;")
+            .unwrap();
+    }
+    let before = digest(&old);
+    let out = dir.path().join("report");
+    let r = hydra(&["report", "--db", s(&old), "--out", s(&out)]);
+    assert_eq!(r.code, Some(0), "report: {}", r.stderr);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["stores"][0]["sampling"], "hydra");
+    assert_eq!(digest(&old), before, "the report migrated or wrote the store");
 }
 
 #[test]

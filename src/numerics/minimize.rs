@@ -64,7 +64,9 @@ pub fn gradient_descent<L: Landscape + ?Sized>(
 }
 
 /// Parameters of FIRE 2.0 (Guénault et al., Comput. Mater. Sci. 175, 109584, 2020), with unit
-/// masses and the semi-implicit Euler integrator.
+/// masses and the semi-implicit Euler integrator. The largest step is 0.5: the integrator is
+/// stable for `dt < 2 / sqrt(lambda_max)`, and stiff packings reach `lambda_max` near 10 (a step of
+/// 1.0 diverged to NaN on descents of the paper's job).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FireParams {
     pub dt: f64,
@@ -81,7 +83,7 @@ impl Default for FireParams {
     fn default() -> Self {
         Self {
             dt: 0.1,
-            dt_max: 1.0,
+            dt_max: 0.5,
             dt_min: 0.002,
             n_delay: 20,
             f_inc: 1.1,

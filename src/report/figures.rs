@@ -6,8 +6,12 @@
 //! registered with plotters' `ab_glyph` renderer: PNGs render without fontconfig or system
 //! fonts; SVGs name the family `sans-serif` and let the viewer pick the face.
 //!
-//! Figures that need data a hydra store cannot hold (random minima: Fig 2, 7a-b) or that
-//! compare runs (Fig 6) come back as [`MissingFigure`]s naming the run that would produce them.
+//! Stores of both samplings (model.md section 6) can be reported together. Fig 2 and 7a-b are
+//! drawn from the random stores (minima drawn from random starts, `minima.sample` set), Fig 5a
+//! overlays random and hydra stores, and the network pictures (Fig 4, 8) and Fig 7c-f, which are
+//! about a network grown from one start, are drawn for hydra stores only. Figures the stores
+//! given have no data for (Fig 2 and 7a-b without a random store) or that compare runs (Fig 6)
+//! come back as [`MissingFigure`]s naming the run that would produce them.
 
 use super::layout::{self, ColourScale, RingNode};
 use super::stats::{self, Histogram};
@@ -457,6 +461,8 @@ struct HistPlot {
     size: (u32, u32),
     title_size: u32,
     legend: bool,
+    /// Labels at data points (x, y), written from x to the right just above y.
+    texts: Vec<(f64, f64, String)>,
 }
 
 impl HistPlot {
@@ -471,6 +477,7 @@ impl HistPlot {
             size: (900, 620),
             title_size: 20,
             legend: true,
+            texts: Vec::new(),
         }
     }
 }
@@ -495,7 +502,8 @@ impl Plot for HistPlot {
             .iter()
             .flat_map(|b| b.heights.iter().copied())
             .fold(0.0f64, f64::max);
-        let yr = 0.0..if top > 0.0 { top * 1.12 } else { 1.0 };
+        let headroom = if self.texts.is_empty() { 1.12 } else { 1.22 };
+        let yr = 0.0..if top > 0.0 { top * headroom } else { 1.0 };
         let mut chart = ChartBuilder::on(area)
             .caption(&self.title, (FONT, self.title_size))
             .margin(12)
@@ -540,16 +548,29 @@ impl Plot for HistPlot {
                         }),
                 )
                 .d()?;
-            let mut step = Vec::with_capacity(2 * b.heights.len() + 2);
+            // The step outline of each run of non-empty bins (none along empty stretches, where
+            // it would hide the other series' outlines on the axis).
+            let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+            let mut run: Vec<(f64, f64)> = Vec::new();
             for (k, &h) in b.heights.iter().enumerate() {
-                step.push((edges[k], h));
-                step.push((edges[k + 1], h));
+                if h > 0.0 {
+                    if run.is_empty() {
+                        run.push((edges[k], 0.0));
+                    }
+                    run.push((edges[k], h));
+                    run.push((edges[k + 1], h));
+                } else if !run.is_empty() {
+                    run.push((edges[k], 0.0));
+                    runs.push(std::mem::take(&mut run));
+                }
             }
-            if let (Some(&first), Some(&last)) = (edges.first(), edges.last()) {
-                step.insert(0, (first, 0.0));
-                step.push((last, 0.0));
+            if let (false, Some(&last)) = (run.is_empty(), edges.last()) {
+                run.push((last, 0.0));
+                runs.push(run);
             }
-            let anno = chart.draw_series(LineSeries::new(step, c.stroke_width(2))).d()?;
+            let anno = chart
+                .draw_series(runs.into_iter().map(|r| PathElement::new(r, c.stroke_width(2))))
+                .d()?;
             if self.legend && !b.name.is_empty() {
                 anno.label(b.name.as_str())
                     .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.mix(0.5).filled()));
@@ -574,7 +595,23 @@ impl Plot for HistPlot {
                     .d()?;
             }
         }
+        let text_style = TextStyle::from((FONT, 13).into_font())
+            .color(&RGBColor(60, 60, 60))
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Bottom,
+            ));
+        for (x, y, text) in &self.texts {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    text.clone(),
+                    (*x, *y + 0.02 * (yr.end - yr.start)),
+                    text_style.clone(),
+                )))
+                .d()?;
+        }
         if self.legend && self.bars.iter().any(|b| !b.name.is_empty()) {
+            let text_width = 0.3 * (xr.end - xr.start);
             let tops: Vec<(f64, f64)> = self
                 .bars
                 .iter()
@@ -586,6 +623,11 @@ impl Plot for HistPlot {
                         .flat_map(|(x, h)| [(x, h), (x, 0.5 * h), (x, 0.0)])
                         .collect::<Vec<_>>()
                 })
+                .chain(
+                    self.texts
+                        .iter()
+                        .flat_map(|(x, y, _)| [(*x, *y), (x + 0.5 * text_width, *y), (x + text_width, *y)]),
+                )
                 .collect();
             let corner = match emptiest_corner(&tops, &xr, &yr) {
                 SeriesLabelPosition::UpperRight | SeriesLabelPosition::LowerRight => {
@@ -1147,12 +1189,48 @@ impl Out<'_> {
     }
 }
 
-const RANDOM_MISSING: &str = "needs minima from uniformly random starts, each explored independently \
-     (model.md section 6, 'random' sampling); a hydra store holds only minima reached from one start, \
-     and hydra-batch has no random sampling mode yet (a job's \"sampling\" accepts only \"hydra\")";
-const RANDOM_PRODUCE: &str = "a job with \"sampling\": \"random\" (e.g. 25 random minima x 128 strings, \
-     as in the paper), once hydra-batch implements that mode; report it together with the hydra store \
-     (hydra-batch report --db hydra.db --db random.db --out DIR)";
+/// Why a figure of random minima is missing when no random store is given.
+fn random_missing(figure: &str) -> String {
+    format!(
+        "no random store is given: {figure} needs minima drawn from uniformly random starts, each explored \
+         independently (model.md section 6, \"sampling\": \"random\"); the store(s) given used hydra sampling, \
+         whose minima are all reached from one start"
+    )
+}
+
+/// How to produce the random store, and report it with the stores given.
+fn random_produce(nets: &[Network]) -> String {
+    let dbs: Vec<String> = nets
+        .iter()
+        .map(|n| format!("--db {}", n.path.display()))
+        .collect();
+    format!(
+        "run the paper's random baseline, jobs/random.json (400 minima from random starts, the first 25 jammed \
+         ones explored independently with 128 strings each): hydra-batch init --job jobs/random.json --db random.db \
+         && hydra-batch run --db random.db; then report it together with the hydra store(s): hydra-batch report {} \
+         --db random.db --out DIR",
+        dbs.join(" ")
+    )
+}
+
+/// The random stores among `nets`, with their 1-based indices.
+fn random_stores(nets: &[Network]) -> Vec<(usize, &Network)> {
+    nets.iter()
+        .enumerate()
+        .filter(|(_, n)| n.is_random())
+        .map(|(k, n)| (k + 1, n))
+        .collect()
+}
+
+/// "store 1", "stores 1 and 3", "stores 1, 2 and 4".
+fn store_list(indices: &[usize]) -> String {
+    let names: Vec<String> = indices.iter().map(|k| k.to_string()).collect();
+    match names.len() {
+        0 => "no store".into(),
+        1 => format!("store {}", names[0]),
+        n => format!("stores {} and {}", names[..n - 1].join(", "), names[n - 1]),
+    }
+}
 
 /// Draw every figure the stores have data for into `dir`; list the others.
 pub fn render_all(nets: &[Network], dir: &Path) -> Result<(Vec<FigureEntry>, Vec<MissingFigure>)> {
@@ -1162,33 +1240,27 @@ pub fn render_all(nets: &[Network], dir: &Path) -> Result<(Vec<FigureEntry>, Vec
         figures: Vec::new(),
         missing: Vec::new(),
     };
-    out.lack(
-        "fig02".into(),
-        "Fig 2",
-        "log10 E of random minima, jammed vs floppy",
-        format!("Fig 2 {RANDOM_MISSING}"),
-        RANDOM_PRODUCE.into(),
-        None,
-    );
+    random_energies(&mut out, nets)?;
     energy_histogram(&mut out, nets)?;
     refound_energies(&mut out, nets)?;
     saddles_per_minimum(&mut out, nets)?;
-    out.lack(
-        "fig07ab".into(),
-        "Fig 7a-b",
-        "Outgoing vs incoming barriers of independent (random) minima",
-        format!("Fig 7a-b {RANDOM_MISSING}"),
-        RANDOM_PRODUCE.into(),
-        None,
-    );
+    random_barrier_symmetry(&mut out, nets)?;
     hop_correlation(&mut out, nets)?;
     for (k, net) in nets.iter().enumerate() {
         let s = k + 1;
-        network(&mut out, net, s)?;
+        if net.is_random() {
+            // Independent minima at depth 0: no network grown from one start to draw in rings,
+            // and every edge is one of Fig 7a-b.
+            random_network_note(&mut out, nets, net, s);
+        } else {
+            network(&mut out, net, s)?;
+        }
         configurations(&mut out, net, s)?;
         transitions(&mut out, net, s)?;
-        barrier_symmetry(&mut out, net, s, false)?;
-        barrier_symmetry(&mut out, net, s, true)?;
+        if !net.is_random() {
+            barrier_symmetry(&mut out, net, s, false)?;
+            barrier_symmetry(&mut out, net, s, true)?;
+        }
         barriers_by_energy(&mut out, net, s)?;
     }
     out.figures.sort_by_key(|f| order_key(&f.id));
@@ -1215,62 +1287,307 @@ fn store_tag(nets: &[Network], s: usize) -> String {
     }
 }
 
-/// Fig 5a: histograms of log10 E, one per store.
-fn energy_histogram(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
-    let per: Vec<(Vec<f64>, usize)> = nets
+/// Width in log10 E of the bins of Fig 2 and 5a.
+const ENERGY_BIN: f64 = 0.25;
+
+/// `1e-20` as the captions write it.
+fn floor_text() -> String {
+    format!("{:.0e}", stats::NUMERICAL_ZERO)
+}
+
+/// The label over the floor bin of a log10 E histogram, at the height of its tallest bar.
+fn floor_label(plot: &mut HistPlot, floor: (f64, f64), what: String) {
+    let k = plot
+        .bars
+        .first()
+        .map(|b| b.histogram.edges.partition_point(|&e| e < floor.0))
+        .unwrap_or(0);
+    let height = plot
+        .bars
         .iter()
-        .map(|n| {
-            let v: Vec<f64> = n
-                .minima
+        .filter_map(|b| b.heights.get(k).copied())
+        .fold(0.0f64, f64::max);
+    plot.texts.push((floor.0, height, what));
+}
+
+/// How a store's energies below the floor are described in a caption.
+fn below_floor_text(l: &stats::LogEnergies) -> String {
+    if l.below_floor == 0 {
+        String::new()
+    } else if l.zero > 0 {
+        format!(
+            " ({} below {}, {} of them with E = 0)",
+            l.below_floor,
+            floor_text(),
+            l.zero
+        )
+    } else {
+        format!(" ({} below {})", l.below_floor, floor_text())
+    }
+}
+
+/// The energies a log10 E histogram shows for a store: the random draws of a random store
+/// (minima its descents reached are not a random sample), every minimum of a hydra store.
+fn sampled_energies(net: &Network) -> Vec<f64> {
+    if net.is_random() {
+        net.draws().map(|m| m.energy).collect()
+    } else {
+        net.minima.iter().map(|m| m.energy).collect()
+    }
+}
+
+/// Fig 2: histograms of log10 E of the random draws, jammed vs floppy (and unstable), one
+/// panel per random store.
+fn random_energies(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
+    let randoms = random_stores(nets);
+    if randoms.is_empty() {
+        out.lack(
+            "fig02".into(),
+            "Fig 2",
+            "log10 E of random minima, jammed vs floppy",
+            random_missing("Fig 2"),
+            random_produce(nets),
+            None,
+        );
+        return Ok(());
+    }
+    let labels: [(&str, RGBColor); 3] = [
+        ("jammed", palette(0)),
+        ("floppy", palette(1)),
+        ("unstable", palette(3)),
+    ];
+    // Per store, per label: the log10 energies with the floor bin.
+    let split: Vec<Vec<stats::LogEnergies>> = randoms
+        .iter()
+        .map(|(_, net)| {
+            labels
                 .iter()
-                .filter_map(|m| stats::log10_positive(m.energy))
-                .collect();
-            let zero = n.minima.len() - v.len();
-            (v, zero)
+                .map(|(label, _)| {
+                    let e: Vec<f64> = net
+                        .draws()
+                        .filter(|m| m.label == *label)
+                        .map(|m| m.energy)
+                        .collect();
+                    stats::log_energies_with_floor(&e, stats::NUMERICAL_ZERO, ENERGY_BIN)
+                })
+                .collect()
         })
         .collect();
-    let all: Vec<f64> = per.iter().flat_map(|(v, _)| v.iter().copied()).collect();
-    let edges = stats::aligned_edges(&all, 0.25);
+    let all: Vec<f64> = split
+        .iter()
+        .flatten()
+        .flat_map(|l| l.values.iter().copied())
+        .collect();
+    let points = all.len();
+    if points == 0 {
+        out.lack(
+            "fig02".into(),
+            "Fig 2",
+            "log10 E of random minima, jammed vs floppy",
+            format!(
+                "the random {} hold no minimum drawn from a random start",
+                store_list(&randoms.iter().map(|r| r.0).collect::<Vec<_>>())
+            ),
+            "hydra-batch init --job jobs/random.json --db random.db".into(),
+            None,
+        );
+        return Ok(());
+    }
+    let edges = stats::aligned_edges(&all, ENERGY_BIN);
+    let x_range = span(edges.iter().copied(), 0.02);
+    let floor = split[0][0].floor_bin();
+    let mut panels = Vec::new();
+    let mut parts = Vec::new();
+    let mut floor_parts = Vec::new();
+    for ((s, net), per_label) in randoms.iter().zip(&split) {
+        let drawn: usize = per_label.iter().map(|l| l.values.len() + l.non_finite).sum();
+        let starts = net
+            .job
+            .random_minima
+            .map_or(String::new(), |n| format!(" from {n} random starts"));
+        let title = if randoms.len() == 1 {
+            format!("Fig 2: log10 E of {drawn} random minima ({})", net.job.name)
+        } else {
+            format!("store {s}: {}: {drawn} minima{starts}", net.label())
+        };
+        let mut plot = HistPlot::new(&title, "log10 E", "minima");
+        let mut counts = Vec::new();
+        let mut below = Vec::new();
+        for ((label, colour), l) in labels.iter().zip(per_label) {
+            if *label == "unstable" && l.values.is_empty() {
+                continue;
+            }
+            let h = stats::histogram(&l.values, &edges);
+            counts.push(format!("{} {label}{}", l.values.len(), below_floor_text(l)));
+            if l.below_floor > 0 {
+                below.push(format!("{} {label}", l.below_floor));
+            }
+            plot.bars.push(Bars {
+                name: format!("{label} ({})", l.values.len()),
+                colour: *colour,
+                heights: h.counts.iter().map(|&c| c as f64).collect(),
+                histogram: h,
+            });
+        }
+        let below_total: usize = per_label.iter().map(|l| l.below_floor).sum();
+        if below_total > 0 {
+            floor_label(&mut plot, floor, format!("E < {}: {below_total}", floor_text()));
+            floor_parts.push(format!("{}: {}", net.job.name, below.join(", ")));
+        }
+        plot.x_range = Some(x_range.clone());
+        if randoms.len() > 1 {
+            plot.title_size = 16;
+        }
+        let descents = net.minima.len() - drawn;
+        parts.push(format!(
+            "{} ({} strings, nu {}): {drawn} distinct minima{starts} (a start reaching a minimum already drawn adds none): {}; \
+             the {descents} minima the descents of its explored minima reached are not random draws and are left out",
+            net.job.name,
+            net.job.strings_per_minimum,
+            net.nu(),
+            counts.join(", ")
+        ));
+        panels.push(plot);
+    }
+    let floor_note = if floor_parts.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " Energies below {f} are numerically zero (round-off of a floppy state, or exactly 0 when no disk \
+             touches another or a wall); they are counted in the one bin [{a}, {b}) at the left end of the axis, \
+             labelled \"E < {f}\": {}.",
+            floor_parts.join("; "),
+            f = floor_text(),
+            a = floor.0,
+            b = floor.1
+        )
+    };
+    let caption = format!(
+        "Histogram (bins of {ENERGY_BIN} in log10 E, counts) of the energies of the minima drawn from uniformly \
+         random starts (minima.sample set), by label: jammed, floppy (no disk left after removing rattlers) and \
+         unstable if any. {}.{floor_note}",
+        parts.join("; ")
+    );
+    let meta = Meta {
+        id: "fig02".into(),
+        paper: "Fig 2",
+        title: "log10 E of random minima, jammed vs floppy".into(),
+        caption,
+        points,
+        store: None,
+        note: None,
+    };
+    if panels.len() == 1 {
+        let plot = panels.pop().expect("one panel");
+        out.add(&plot, meta)
+    } else {
+        let rows = panels.len() as u32;
+        let grid = Grid {
+            title: "Fig 2: log10 E of random minima, jammed vs floppy".into(),
+            cols: 1,
+            size: (900, 60 + 400 * rows),
+            panels,
+        };
+        out.add(&grid, meta)
+    }
+}
+
+/// Fig 5a: histograms of log10 E, one per store: the random draws of a random store, every
+/// minimum of a hydra store.
+fn energy_histogram(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
+    let per: Vec<stats::LogEnergies> = nets
+        .iter()
+        .map(|n| stats::log_energies_with_floor(&sampled_energies(n), stats::NUMERICAL_ZERO, ENERGY_BIN))
+        .collect();
+    let all: Vec<f64> = per.iter().flat_map(|l| l.values.iter().copied()).collect();
+    let edges = stats::aligned_edges(&all, ENERGY_BIN);
+    let (random, hydra) = (
+        nets.iter().filter(|n| n.is_random()).count(),
+        nets.iter().filter(|n| !n.is_random()).count(),
+    );
+    let kinds = match (random > 0, hydra > 0) {
+        (true, true) => "random vs hydra",
+        (true, false) => "random",
+        _ => "hydra",
+    };
     let mut plot = HistPlot::new(
-        "Fig 5a: log10 E of the minima found (hydra)",
+        &format!("Fig 5a: log10 E of the minima found ({kinds})"),
         "log10 E",
         "fraction of minima",
     );
     let mut parts = Vec::new();
-    for (k, (net, (values, zero))) in nets.iter().zip(&per).enumerate() {
-        let h = stats::histogram(values, &edges);
+    for (k, (net, l)) in nets.iter().zip(&per).enumerate() {
+        let h = stats::histogram(&l.values, &edges);
+        let what = if net.is_random() {
+            "minima drawn from random starts"
+        } else {
+            "minima"
+        };
         parts.push(format!(
-            "{}: {} minima{}",
-            net.label(),
-            values.len(),
-            if *zero > 0 {
-                format!(" ({zero} with E = 0 not shown)")
+            "{} [store {}]: {} {what}{}{}",
+            net.kind_label(),
+            k + 1,
+            l.values.len(),
+            below_floor_text(l),
+            if l.non_finite > 0 {
+                format!(", {} with a non-finite energy not shown", l.non_finite)
             } else {
                 String::new()
             }
         ));
         plot.bars.push(Bars {
-            name: format!("hydra: {}", net.label()),
+            name: format!("{}{}", net.kind_label(), store_tag(nets, k + 1)),
             colour: palette(k),
             heights: h.frequencies(),
             histogram: h,
         });
     }
-    let points = per.iter().map(|(v, _)| v.len()).sum();
+    let below: usize = per.iter().map(|l| l.below_floor).sum();
+    let floor = per[0].floor_bin();
+    if below > 0 {
+        floor_label(&mut plot, floor, format!("E < {}", floor_text()));
+    }
+    let points = per.iter().map(|l| l.values.len()).sum();
+    let note = if random == 0 {
+        Some(format!(
+            "The paper overlays the minima of random sampling (minima from uniformly random starts); no random \
+             store is given. To produce one: {}.",
+            random_produce(nets)
+        ))
+    } else if hydra == 0 {
+        Some(
+            "The paper overlays the minima of a hydra run (one start, breadth first); report a hydra store, e.g. \
+             of jobs/paper.json, together with the random store(s)."
+                .to_string(),
+        )
+    } else {
+        None
+    };
     out.add(
         &plot,
         Meta {
             id: "fig05a".into(),
             paper: "Fig 5a",
-            title: "Energies of the minima".into(),
+            title: format!("Energies of the minima ({kinds})"),
             caption: format!(
-                "Histogram of log10 E (bins of 0.25) of every minimum in each store, as a fraction of that \
-                 store's minima: {}.",
+                "Histogram of log10 E (bins of {ENERGY_BIN}) as a fraction of each store's minima, the legend naming \
+                 each store's sampling: for a hydra store every minimum it found, for a random store the minima \
+                 drawn from random starts (not those the descents of its explored minima reached). {}{}.",
+                if below > 0 {
+                    format!(
+                        "Energies below {f} (numerically zero) are counted in the bin [{}, {}) labelled \"E < {f}\". ",
+                        floor.0,
+                        floor.1,
+                        f = floor_text()
+                    )
+                } else {
+                    String::new()
+                },
                 parts.join("; ")
             ),
             points,
             store: None,
-            note: Some(format!("The paper overlays random minima; {RANDOM_MISSING}.")),
+            note,
         },
     )
 }
@@ -1385,8 +1702,8 @@ fn saddles_per_minimum(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
                 pts.push((x, unique.get(&m).copied().unwrap_or(0) as f64));
             }
         }
-        parts_a.push(format!("{}: {} minima", net.label(), pts.len()));
-        let mut sa = Series::dots(net.label(), palette(k), pts);
+        parts_a.push(format!("{}: {} minima", net.kind_label(), pts.len()));
+        let mut sa = Series::dots(net.kind_label(), palette(k), pts);
         sa.mark = marks[k % marks.len()];
         a.series.push(sa);
         let samples: Vec<(i64, f64)> = net
@@ -1408,11 +1725,11 @@ fn saddles_per_minimum(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
         }
         parts_b.push(format!(
             "{}: {} minima, {} (minimum, saddle) barriers",
-            net.label(),
+            net.kind_label(),
             pts.len(),
             samples.len()
         ));
-        let mut sb = Series::dots(net.label(), palette(k), pts);
+        let mut sb = Series::dots(net.kind_label(), palette(k), pts);
         sb.errors = errs;
         sb.mark = marks[k % marks.len()];
         b.series.push(sb);
@@ -1422,11 +1739,12 @@ fn saddles_per_minimum(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
         .map(|n| (n.job.strings_per_minimum, n.nu().to_bits()))
         .collect();
     let note = (configs.len() < 2).then(|| {
-        "The paper compares, for the same 25 minima, 128 vs 256 strings and nu 2.0 vs 1.5; the stores given \
-         have one configuration. To produce the comparison, run jobs/paper.json and two copies of it, one with \
-         \"strings_per_minimum\": 256 and one with \"params\": {\"climb\": {\"nu\": 1.5}}, and report them \
-         together: hydra-batch report --db paper.db --db paper-256.db --db paper-nu15.db --out DIR \
-         (series are per store: each covers its own explored minima)."
+        "The paper compares, for the same 25 independent minima, 128 vs 256 strings and nu 2.0 vs 1.5; the \
+         stores given have one configuration. To produce the comparison, run jobs/random.json and two copies of \
+         it, one with \"strings_per_minimum\": 256 and one with \"params\": {\"climb\": {\"nu\": 1.5}} (the same \
+         seeds draw the same minima), and report them together: hydra-batch report --db random.db --db \
+         random-256.db --db random-nu15.db --out DIR (series are per store: each covers its own explored \
+         minima; Fig 7a-b overlays the three the same way)."
             .to_string()
     });
     let pa = a.points();
@@ -1567,6 +1885,39 @@ fn hop_correlation(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
     )
 }
 
+/// A random store instead of Fig 4 and 8: its minima are independent draws at depth 0, each
+/// with the few minima its own saddles lead to, not a network grown from one start in rings.
+fn random_network_note(out: &mut Out<'_>, nets: &[Network], net: &Network, s: usize) {
+    let name = &net.job.name;
+    let draws = net.draws().count();
+    let hydra: Vec<usize> = nets
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| !n.is_random())
+        .map(|(k, _)| k + 1)
+        .collect();
+    out.lack(
+        format!("fig04-s{s}"),
+        "Fig 4 and 8",
+        &format!("Network of the minima ({name})"),
+        format!(
+            "{name} used random sampling: its {draws} minima drawn from random starts are independent starts at \
+             depth 0 ({} explored), and the {} minima their descents reached hang one edge off them; the rings by \
+             breadth-first depth from one start describe a hydra network only",
+            net.explored_draws().len(),
+            net.minima.len() - draws
+        ),
+        if hydra.is_empty() {
+            "report a hydra store together with this one (e.g. of jobs/demo.json or jobs/paper.json); its \
+             Fig 4 and 8 are drawn"
+                .into()
+        } else {
+            format!("they are drawn for hydra stores, here for {} (above)", store_list(&hydra))
+        },
+        Some(s),
+    );
+}
+
 /// Fig 4 (explored minima) and Fig 8 (every minimum, floppy ones as triangles).
 fn network(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
     let explored = net.explored();
@@ -1670,8 +2021,15 @@ fn e_text(v: f64) -> String {
 /// Drawings of configurations: the start, the lowest- and the highest-energy jammed minimum.
 fn configurations(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
     let mut picks: Vec<(&str, &crate::store::MinimumRow)> = Vec::new();
-    if let Some(m) = net.minima.iter().find(|m| m.source == "start") {
-        picks.push(("start", m));
+    if let Some(m) = net.first_start() {
+        picks.push((
+            if net.is_random() {
+                "first explored draw"
+            } else {
+                "start"
+            },
+            m,
+        ));
     }
     let jammed: Vec<_> = net.minima.iter().filter(|m| m.label == "jammed").collect();
     if let Some(m) = jammed.iter().min_by(|a, b| a.energy.total_cmp(&b.energy)) {
@@ -1738,8 +2096,14 @@ fn configurations(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
 
 /// Fig 3: three transitions out of the start (lowest, median and highest barrier).
 fn transitions(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
-    let Some(start) = net.minima.iter().find(|m| m.source == "start") else {
+    let Some(start) = net.first_start() else {
         return Ok(());
+    };
+    // A random store has many starts: its pictures start from the first explored draw.
+    let start_name = if net.is_random() {
+        "the first explored random minimum"
+    } else {
+        "the start"
     };
     // Prefer transitions whose path really starts at the start (the near side of the saddle
     // descends back to it), then any to another minimum, then self-loops.
@@ -1860,12 +2224,12 @@ fn transitions(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
     }
     let plot = TransitionPlot {
         title: format!(
-            "Fig 3: transitions out of the start, minimum {} ({})",
+            "Fig 3: transitions out of {start_name}, minimum {} ({})",
             start.id, net.job.name
         ),
         columns,
         footer: format!(
-            "solid black: the start, minimum {}; dashed blue: the saddle; dotted green: the far end of the descent",
+            "solid black: {start_name}, minimum {}; dashed blue: the saddle; dotted green: the far end of the descent",
             start.id
         ),
     };
@@ -1874,13 +2238,22 @@ fn transitions(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
         Meta {
             id: format!("fig03-s{s}"),
             paper: "Fig 3",
-            title: format!("Transitions out of the start ({})", net.job.name),
+            title: format!("Transitions out of {start_name} ({})", net.job.name),
             caption: format!(
-                "Edges out of the start with the lowest, the median and the highest barrier of {} of its {} edges{}. \
+                "{}Edges out of the start with the lowest, the median and the highest barrier of {} of its {} edges{}. \
                  Top: the start minimum (solid black), the saddle (dashed blue) and the far end of the descent \
                  (dotted green) overlaid. Bottom: the energy along the stored path (edges.path_energies) above \
                  the start's, from the start over the saddle (cross) to the far minimum, against image index \
                  (images equally spaced in arc length; note each panel's own scale). {}.",
+                if net.is_random() {
+                    format!(
+                        "A random store has many starts; here the start is {start_name}, minimum {} (draw {}). ",
+                        start.id,
+                        start.sample.map_or("-".into(), |d| d.to_string())
+                    )
+                } else {
+                    String::new()
+                },
                 from_start.len(),
                 out_of_start.len(),
                 if from_start.iter().all(|e| e.to_minimum == start.id) {
@@ -1899,10 +2272,115 @@ fn transitions(out: &mut Out<'_>, net: &Network, s: usize) -> Result<()> {
     )
 }
 
-/// Fig 7c-d (all edges) or 7e-f (edges between explored minima): outgoing vs incoming barriers
-/// and the histogram of the signed distance from y = x.
-fn barrier_symmetry(out: &mut Out<'_>, net: &Network, s: usize, explored_only: bool) -> Result<()> {
-    let all: Vec<(i64, i64, (f64, f64))> = net
+/// One set of transitions of a Fig 7 panel: (log10 outgoing, log10 incoming) barriers.
+struct BarrierSet {
+    name: String,
+    points: Vec<(f64, f64)>,
+}
+
+/// What a Fig 7 drawing shows of one set.
+struct SetStats {
+    n: usize,
+    /// Below y = x (uphill: the outgoing barrier is the higher).
+    below: usize,
+    mean: f64,
+}
+
+/// Fig 7: outgoing vs incoming barriers (left) and the histogram of the signed distance from
+/// y = x (right), one series per set; the histogram is in counts for one set, in fractions of
+/// each set's transitions for several. Means are dashed lines (in the set's colour).
+fn symmetry_plot(
+    paper: &str,
+    which: &str,
+    sets: &[BarrierSet],
+) -> (SideBySide<XyPlot, HistPlot>, Vec<SetStats>) {
+    let many = sets.len() > 1;
+    let distances: Vec<Vec<f64>> = sets
+        .iter()
+        .map(|set| {
+            set.points
+                .iter()
+                .map(|&(x, y)| stats::signed_distance_from_diagonal(x, y))
+                .collect()
+        })
+        .collect();
+    let mut scatter = XyPlot::new(
+        &format!("{paper}: outgoing vs incoming, {which}"),
+        "log10 outgoing barrier (from the explored minimum)",
+        "log10 incoming barrier (from the far minimum)",
+    );
+    scatter.diagonal = true;
+    let marks = [Mark::Dot, Mark::Triangle, Mark::Cross];
+    for (k, set) in sets.iter().enumerate() {
+        let name = if many {
+            format!("{}: {}", set.name, set.points.len())
+        } else {
+            format!("{} transitions", set.points.len())
+        };
+        let mut series = Series::dots(name, palette(k), set.points.clone());
+        series.mark = marks[k % marks.len()];
+        scatter.series.push(series);
+    }
+    let all: Vec<f64> = distances.iter().flatten().copied().collect();
+    let width = {
+        let r = span(all.iter().copied(), 0.0);
+        let w = (r.end - r.start) / 20.0;
+        if w > 0.0 {
+            // A round width: 1, 2 or 5 times a power of ten.
+            let p = 10f64.powf(w.log10().floor());
+            [1.0, 2.0, 5.0, 10.0]
+                .into_iter()
+                .map(|m| m * p)
+                .find(|v| *v >= w)
+                .unwrap_or(w)
+        } else {
+            0.1
+        }
+    };
+    let edges = stats::aligned_edges(&all, width);
+    let mut hist = HistPlot::new(
+        &format!("{paper}: signed distance from y = x"),
+        "(incoming - outgoing) / sqrt 2 in log10; < 0: below y = x",
+        if many {
+            "fraction of transitions"
+        } else {
+            "transitions"
+        },
+    );
+    hist.v_lines.push((0.0, false, BLACK));
+    let mut out = Vec::new();
+    for (k, (set, d)) in sets.iter().zip(&distances).enumerate() {
+        let mean = stats::mean_error(d).map(|m| m.mean).unwrap_or(0.0);
+        let h = stats::histogram(d, &edges);
+        hist.bars.push(Bars {
+            name: if many { set.name.clone() } else { String::new() },
+            colour: palette(k),
+            heights: if many {
+                h.frequencies()
+            } else {
+                h.counts.iter().map(|&c| c as f64).collect()
+            },
+            histogram: h,
+        });
+        if !d.is_empty() {
+            let colour = if many { palette(k) } else { RGBColor(200, 30, 30) };
+            hist.v_lines.push((mean, true, colour));
+        }
+        out.push(SetStats {
+            n: d.len(),
+            below: d.iter().filter(|v| **v < 0.0).count(),
+            mean,
+        });
+    }
+    (SideBySide(scatter, hist, (1400, 640)), out)
+}
+
+/// An edge's ends and its (log10 forward, log10 backward) barriers.
+type LogBarrier = (i64, i64, (f64, f64));
+
+/// The [`LogBarrier`] of each edge with two positive barriers, and how many edges were left out.
+fn log_barriers(net: &Network) -> (Vec<LogBarrier>, usize) {
+    let all: Vec<LogBarrier> = net
         .edges
         .iter()
         .filter_map(|e| {
@@ -1912,6 +2390,117 @@ fn barrier_symmetry(out: &mut Out<'_>, net: &Network, s: usize, explored_only: b
         })
         .collect();
     let dropped = net.edges.len() - all.len();
+    (all, dropped)
+}
+
+/// Fig 7a-b: outgoing vs incoming barriers of the transitions out of the independent minima:
+/// the explored random draws of every random store, one series per store (the paper's three
+/// parameter sets on the same 25 minima).
+fn random_barrier_symmetry(out: &mut Out<'_>, nets: &[Network]) -> Result<()> {
+    let title = "Outgoing vs incoming barriers of independent (random) minima";
+    let randoms = random_stores(nets);
+    if randoms.is_empty() {
+        out.lack(
+            "fig07ab".into(),
+            "Fig 7a-b",
+            title,
+            random_missing("Fig 7a-b"),
+            random_produce(nets),
+            None,
+        );
+        return Ok(());
+    }
+    let mut sets = Vec::new();
+    let mut described = Vec::new();
+    for (s, net) in &randoms {
+        let independent = net.explored_draws();
+        let (all, _) = log_barriers(net);
+        let out_of: Vec<_> = net
+            .edges
+            .iter()
+            .filter(|e| independent.contains(&e.from_minimum))
+            .collect();
+        let points: Vec<(f64, f64)> = all
+            .iter()
+            .filter(|(from, _, _)| independent.contains(from))
+            .map(|p| p.2)
+            .collect();
+        let dropped = out_of.len() - points.len();
+        described.push((*s, net, independent.len(), out_of.len(), dropped));
+        sets.push(BarrierSet {
+            name: format!("{}{}", net.label(), store_tag(nets, *s)),
+            points,
+        });
+    }
+    let points: usize = sets.iter().map(|s| s.points.len()).sum();
+    if points == 0 {
+        let stores: Vec<usize> = randoms.iter().map(|r| r.0).collect();
+        out.lack(
+            "fig07ab".into(),
+            "Fig 7a-b",
+            title,
+            format!(
+                "the random {} have no edge with two positive barriers out of an explored minimum yet",
+                store_list(&stores)
+            ),
+            "hydra-batch run (or resume) on the random store(s): the first explored_minima jammed draws are explored"
+                .into(),
+            None,
+        );
+        return Ok(());
+    }
+    let (plot, st) = symmetry_plot("Fig 7a-b", "independent minima", &sets);
+    let parts: Vec<String> = described
+        .iter()
+        .zip(&st)
+        .map(|((s, net, independent, edges, dropped), st)| {
+            format!(
+                "{} [store {s}]: {} transitions out of {independent} explored random minima ({edges} edges{}), \
+                 {} of them below y = x, mean distance {:.3}",
+                net.label(),
+                st.n,
+                if *dropped > 0 {
+                    format!(", {dropped} with a non-positive barrier not shown")
+                } else {
+                    String::new()
+                },
+                st.below,
+                st.mean
+            )
+        })
+        .collect();
+    out.add(
+        &plot,
+        Meta {
+            id: "fig07ab".into(),
+            paper: "Fig 7a-b",
+            title: title.into(),
+            caption: format!(
+                "Left: for each transition out of an explored minimum drawn from a random start (each explored \
+                 independently; the minima its saddles lead to are stored but never explored), log10 of the barrier \
+                 out of it (barrier_forward) against log10 of the barrier back from the far minimum \
+                 (barrier_backward); self-loops lie on y = x. Right: histogram of the signed distance from y = x \
+                 (negative: below the line, the outgoing barrier is the higher one, the transition leads uphill); \
+                 solid line at 0, dashed at the mean{}. The paper finds these transitions biased towards higher \
+                 outgoing barriers, unlike the hydra sample (Fig 7c-f, drawn for hydra stores). {}.",
+                if sets.len() > 1 {
+                    " of each store (its colour); fractions of each store's transitions"
+                } else {
+                    ""
+                },
+                parts.join("; ")
+            ),
+            points,
+            store: None,
+            note: None,
+        },
+    )
+}
+
+/// Fig 7c-d (all edges) or 7e-f (edges between explored minima): outgoing vs incoming barriers
+/// and the histogram of the signed distance from y = x.
+fn barrier_symmetry(out: &mut Out<'_>, net: &Network, s: usize, explored_only: bool) -> Result<()> {
+    let (all, dropped) = log_barriers(net);
     let pairs = if explored_only {
         stats::both_ends(&all, &net.explored())
     } else {
@@ -1939,55 +2528,12 @@ fn barrier_symmetry(out: &mut Out<'_>, net: &Network, s: usize, explored_only: b
         );
         return Ok(());
     }
-    let points: Vec<(f64, f64)> = pairs.iter().map(|p| p.2).collect();
-    let distances: Vec<f64> = points
-        .iter()
-        .map(|&(x, y)| stats::signed_distance_from_diagonal(x, y))
-        .collect();
-    let mean = stats::mean_error(&distances).map(|m| m.mean).unwrap_or(0.0);
-    let below = distances.iter().filter(|d| **d < 0.0).count();
-    let mut scatter = XyPlot::new(
-        &format!("{paper}: outgoing vs incoming, {which}"),
-        "log10 outgoing barrier (from the explored minimum)",
-        "log10 incoming barrier (from the far minimum)",
-    );
-    scatter.diagonal = true;
-    scatter.series.push(Series::dots(
-        format!("{} transitions", points.len()),
-        palette(0),
-        points.clone(),
-    ));
-    let width = {
-        let r = span(distances.iter().copied(), 0.0);
-        let w = (r.end - r.start) / 20.0;
-        if w > 0.0 {
-            // A round width: 1, 2 or 5 times a power of ten.
-            let p = 10f64.powf(w.log10().floor());
-            [1.0, 2.0, 5.0, 10.0]
-                .into_iter()
-                .map(|m| m * p)
-                .find(|v| *v >= w)
-                .unwrap_or(w)
-        } else {
-            0.1
-        }
+    let set = BarrierSet {
+        name: net.label(),
+        points: pairs.iter().map(|p| p.2).collect(),
     };
-    let edges = stats::aligned_edges(&distances, width);
-    let h = stats::histogram(&distances, &edges);
-    let mut hist = HistPlot::new(
-        &format!("{paper}: signed distance from y = x"),
-        "(incoming - outgoing) / sqrt 2 in log10; < 0: below y = x",
-        "transitions",
-    );
-    hist.bars.push(Bars {
-        name: String::new(),
-        colour: palette(0),
-        heights: h.counts.iter().map(|&c| c as f64).collect(),
-        histogram: h,
-    });
-    hist.v_lines.push((0.0, false, BLACK));
-    hist.v_lines.push((mean, true, RGBColor(200, 30, 30)));
-    let plot = SideBySide(scatter, hist, (1400, 640));
+    let (plot, st) = symmetry_plot(paper, which, std::slice::from_ref(&set));
+    let SetStats { n, below, mean } = st[0];
     out.add(
         &plot,
         Meta {
@@ -1995,25 +2541,23 @@ fn barrier_symmetry(out: &mut Out<'_>, net: &Network, s: usize, explored_only: b
             paper,
             title: format!("Outgoing vs incoming barriers, {which} ({name})"),
             caption: format!(
-                "Left: for each of {} transitions ({which}{}), log10 of the barrier out of the explored minimum \
+                "Left: for each of {n} transitions ({which}{}), log10 of the barrier out of the explored minimum \
                  that found it (barrier_forward) against log10 of the barrier back from the other side \
                  (barrier_backward); self-loops lie on y = x. Right: histogram of the signed distance from y = x \
-                 ({below} of {} below the line, i.e. uphill transitions); solid line at 0, dashed at the mean \
+                 ({below} of {n} below the line, i.e. uphill transitions); solid line at 0, dashed at the mean \
                  {mean:.3}.{}",
-                distances.len(),
                 if explored_only {
                     ": the far minimum is explored too, which removes the periphery"
                 } else {
                     ""
                 },
-                distances.len(),
                 if dropped > 0 {
                     format!(" {dropped} edges with a non-positive barrier are not shown.")
                 } else {
                     String::new()
                 }
             ),
-            points: distances.len(),
+            points: n,
             store: Some(s),
             note: None,
         },

@@ -75,6 +75,24 @@ code { font-size: 0.95em; background: #f4f4f4; padding: 0 3px; }
 nav a { margin-right: 12px; }
 ";
 
+/// How a store's minima were sampled, in a sentence.
+fn sampling_text(s: &StoreSummary) -> String {
+    match s.sampling.as_str() {
+        "random" => format!(
+            "random: {} distinct minima from {} uniformly random starts; the first {} jammed ones explored \
+             independently (the minima their saddles lead to are stored, never explored)",
+            s.random_minima.map_or("?".into(), |n| n.to_string()),
+            s.random_starts.map_or("?".into(), |n| n.to_string()),
+            s.budget
+        ),
+        "hydra" => {
+            "hydra: one start minimum, then every new jammed minimum in the order found (breadth first)"
+                .into()
+        }
+        other => other.to_string(),
+    }
+}
+
 fn store_table(out: &mut String, stores: &[StoreSummary]) {
     let rows: Vec<(&str, Vec<String>)> = vec![
         ("store", stores.iter().map(|s| escape(&s.path)).collect()),
@@ -88,6 +106,13 @@ fn store_table(out: &mut String, stores: &[StoreSummary]) {
                         s.job, s.method, s.strings_per_minimum, s.nu
                     ))
                 })
+                .collect(),
+        ),
+        (
+            "sampling",
+            stores
+                .iter()
+                .map(|s| escape(&sampling_text(s)))
                 .collect(),
         ),
         (
@@ -268,7 +293,11 @@ fn missing(out: &mut String, m: &MissingFigure) {
 /// The page for `summary`.
 pub fn page(summary: &Summary) -> String {
     let mut out = String::new();
-    let names: Vec<String> = summary.stores.iter().map(|s| s.job.clone()).collect();
+    let names: Vec<String> = summary
+        .stores
+        .iter()
+        .map(|s| format!("{} ({})", s.job, s.sampling))
+        .collect();
     let _ = write!(
         out,
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\

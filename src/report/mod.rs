@@ -22,7 +22,7 @@ pub mod html;
 pub mod layout;
 pub mod stats;
 
-use crate::job::Job;
+use crate::job::{Job, Sampling};
 use crate::model::HertzDisks;
 use crate::store::{Counts, EdgeRow, MinimumRow, RunRow, SaddleRow, Store, StoreError};
 use std::collections::{BTreeMap, BTreeSet};
@@ -262,6 +262,52 @@ impl Network {
         )
     }
 
+    /// [`Network::label`] with the sampling in front: `random: job (K strings, nu V)`.
+    pub fn kind_label(&self) -> String {
+        format!("{}: {}", self.sampling(), self.label())
+    }
+
+    /// The minimum a store's pictures start from: the start of a hydra store; for a random
+    /// store the first explored draw (the first draw may be floppy and never explored), else the
+    /// first draw.
+    pub fn first_start(&self) -> Option<&MinimumRow> {
+        let mut starts = self.minima.iter().filter(|m| m.source == "start");
+        let first = starts.clone().next();
+        if self.is_random() {
+            starts.find(|m| self.is_explored(m.id)).or(first)
+        } else {
+            first
+        }
+    }
+
+    /// Whether the store's job used random sampling (model.md section 6): independent minima
+    /// from uniformly random starts instead of a network grown from one start.
+    pub fn is_random(&self) -> bool {
+        self.job.sampling == Sampling::Random
+    }
+
+    /// The sampling of the stored job, as the job file names it: "hydra" or "random".
+    pub fn sampling(&self) -> &'static str {
+        match self.job.sampling {
+            Sampling::Hydra => "hydra",
+            Sampling::Random => "random",
+        }
+    }
+
+    /// The minima drawn from random starts (`minima.sample` set), in id order; none in a hydra
+    /// store.
+    pub fn draws(&self) -> impl Iterator<Item = &MinimumRow> {
+        self.minima.iter().filter(|m| m.sample.is_some())
+    }
+
+    /// Explored minima that were drawn from random starts: the independent minima of Fig 7a-b.
+    pub fn explored_draws(&self) -> BTreeSet<i64> {
+        self.draws()
+            .filter(|m| self.is_explored(m.id))
+            .map(|m| m.id)
+            .collect()
+    }
+
     /// Edges that are self-loops, and edges beyond the first between one unordered pair.
     pub fn self_loops_and_repeats(&self) -> (usize, usize) {
         let mut pairs: BTreeMap<(i64, i64), usize> = BTreeMap::new();
@@ -300,6 +346,14 @@ pub struct StoreSummary {
     pub index: usize,
     pub path: String,
     pub job: String,
+    /// How the store's minima were sampled: "hydra" (a network grown from one start) or
+    /// "random" (independent minima from random starts).
+    pub sampling: String,
+    /// Random sampling: the random starts drawn (the job's `random_minima`).
+    pub random_starts: Option<u64>,
+    /// Random sampling: the distinct minima those starts reached (`minima.sample` set); a start
+    /// that reached a minimum already drawn adds none.
+    pub random_minima: Option<usize>,
     pub method: String,
     pub strings_per_minimum: u64,
     pub nu: f64,
@@ -345,6 +399,9 @@ impl StoreSummary {
             index,
             path: net.path.display().to_string(),
             job: net.job.name.clone(),
+            sampling: net.sampling().into(),
+            random_starts: net.is_random().then_some(net.job.random_minima).flatten(),
+            random_minima: net.is_random().then(|| net.draws().count()),
             method: net.method(),
             strings_per_minimum: net.job.strings_per_minimum,
             nu: net.nu(),

@@ -13,6 +13,66 @@ pub fn log10_positive(v: f64) -> Option<f64> {
     (v > 0.0 && v.is_finite()).then(|| v.log10())
 }
 
+/// Energies below this are numerically zero for the histograms of log10 E (Fig 2, 5a): a
+/// floppy minimum's energy is round-off (1e-22 to 1e-30 after a Newton polish, exactly 0 when no
+/// disk touches another or a wall), and plotting its logarithm would stretch the axis over tens
+/// of meaningless decades.
+pub const NUMERICAL_ZERO: f64 = 1e-20;
+
+/// log10 energies ready for a histogram, with the numerically zero ones gathered in one bin.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LogEnergies {
+    /// log10 E of each energy at or above the floor, and [`LogEnergies::floor_bin`]'s centre
+    /// for each one below it.
+    pub values: Vec<f64>,
+    /// Energies below the floor (zero included), counted in the floor bin.
+    pub below_floor: usize,
+    /// Of those, how many are exactly zero (or negative).
+    pub zero: usize,
+    /// Non-finite energies, left out of `values`.
+    pub non_finite: usize,
+    /// log10 of the floor.
+    pub floor: f64,
+    pub width: f64,
+}
+
+impl LogEnergies {
+    /// The bin the energies below the floor are drawn in: `[log10 floor - width, log10 floor)`,
+    /// the bin just left of the floor on a grid of `width` aligned with [`aligned_edges`] when
+    /// `log10 floor` is a multiple of `width`.
+    pub fn floor_bin(&self) -> (f64, f64) {
+        (self.floor - self.width, self.floor)
+    }
+}
+
+/// Split `energies` for a log10 histogram with bins of `width`: log10 E for E >= `floor`, and
+/// the centre of the bin just below log10 `floor` for every smaller energy, zero included.
+pub fn log_energies_with_floor(energies: &[f64], floor: f64, width: f64) -> LogEnergies {
+    let log_floor = floor.log10();
+    let mut out = LogEnergies {
+        values: Vec::with_capacity(energies.len()),
+        below_floor: 0,
+        zero: 0,
+        non_finite: 0,
+        floor: log_floor,
+        width,
+    };
+    for &e in energies {
+        if !e.is_finite() {
+            out.non_finite += 1;
+        } else if e >= floor {
+            out.values.push(e.log10());
+        } else {
+            out.below_floor += 1;
+            if e <= 0.0 {
+                out.zero += 1;
+            }
+            out.values.push(log_floor - 0.5 * width);
+        }
+    }
+    out
+}
+
 /// Counts of values in given bins: bin `k` is `[edges[k], edges[k + 1])`, the last bin also
 /// holds its right edge. Values outside the bins are counted in `below` / `above`, non-finite
 /// ones in `non_finite`: nothing is silently lost.
@@ -314,6 +374,24 @@ mod tests {
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() < 1e-12
+    }
+
+    #[test]
+    fn energies_below_the_floor_share_the_bin_left_of_it() {
+        let e = [1e-5, 1e-20, 3e-21, 0.0, 1e-30, f64::NAN, 2e-8];
+        let l = log_energies_with_floor(&e, 1e-20, 0.25);
+        assert_eq!((l.below_floor, l.zero, l.non_finite), (3, 1, 1));
+        assert_eq!(l.floor, -20.0);
+        assert_eq!(l.floor_bin(), (-20.25, -20.0));
+        assert_eq!(l.values.len(), 6);
+        assert!(close(l.values[0], -5.0) && close(l.values[1], -20.0));
+        assert_eq!(&l.values[2..5], &[-20.125; 3]);
+        // On the aligned grid they land in the floor bin, the floor itself in the next one.
+        let edges = aligned_edges(&l.values, 0.25);
+        assert_eq!(edges[0], -20.25);
+        let h = histogram(&l.values, &edges);
+        assert_eq!((h.counts[0], h.counts[1]), (3, 1));
+        assert_eq!(h.total(), 6);
     }
 
     #[test]

@@ -991,15 +991,25 @@ impl Store {
     }
 
     /// Every minimum in id order. `queue` is true when the minimum is on the to-explore list (in
-    /// any state); [`Store::report_queue_states`] gives the state.
+    /// any state); [`Store::report_queue_states`] gives the state. A store older than schema 3
+    /// (opened read-only, so not migrated) has no `sample` column: its minima have none.
     pub fn report_minima(&self) -> Result<Vec<MinimumRow>> {
+        let has_sample: bool = self
+            .conn
+            .query_row(
+                "SELECT COUNT(*) > 0 FROM pragma_table_info('minima') WHERE name = 'sample'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(self.err())?;
+        let sample = if has_sample { "m.sample" } else { "NULL" };
         let mut st = self
             .conn
-            .prepare(
+            .prepare(&format!(
                 "SELECT m.id, m.energy, m.label, m.max_force, m.contacts, m.min_eigenvalue, m.source,
-                        m.parent, m.depth, q.minimum IS NOT NULL, m.coords, m.rattlers, m.sample
-                 FROM minima m LEFT JOIN queue q ON q.minimum = m.id ORDER BY m.id",
-            )
+                        m.parent, m.depth, q.minimum IS NOT NULL, m.coords, m.rattlers, {sample}
+                 FROM minima m LEFT JOIN queue q ON q.minimum = m.id ORDER BY m.id"
+            ))
             .map_err(self.err())?;
         let rows = st
             .query_map([], |r| {
