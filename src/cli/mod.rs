@@ -84,6 +84,7 @@ pub enum Command {
 
 /// Parse, run, and return the exit code. Messages go to stderr, results to stdout.
 pub fn main() -> i32 {
+    ignore_file_size_signal();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
@@ -120,8 +121,22 @@ pub fn main() -> i32 {
 fn init_tracing(level: &str) {
     let filter = tracing_subscriber::EnvFilter::try_new(level)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .try_init();
+}
+
+/// A file size limit (`ulimit -f`) sends SIGXFSZ, whose default action kills the process without a
+/// word. Ignored, the write fails with EFBIG instead, and the error reaches the user like a full
+/// disk, with the store consistent.
+fn ignore_file_size_signal() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to SIG_IGN at start-up, before any thread exists,
+    // installs no handler code and is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
 }

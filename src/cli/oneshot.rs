@@ -147,6 +147,11 @@ pub fn minimize(args: MinimizeArgs) -> Result<(), CliError> {
             "seconds": t0.elapsed().as_secs_f64(),
         }),
     );
+    if let Err(e) = disks.check_state(&m.x) {
+        return Err(CliError::Failure(anyhow::anyhow!(
+            "the minimisation ended outside the domain ({e}); nothing printed"
+        )));
+    }
     print(&out)?;
     if !m.converged || !m.energy.is_finite() {
         return Err(CliError::Failure(anyhow::anyhow!(

@@ -121,8 +121,21 @@ fn rattlers_and_counts(disks: &HertzDisks, x: &[f64]) -> (Vec<bool>, Vec<usize>,
 
 /// Rattlers, then the label from the eigenvalues of the Hessian of the remaining disks with the
 /// rattlers deleted from the system (their contacts no longer count).
+///
+/// A state with a non-finite coordinate is labelled unstable (its eigenvalues are NaN): it is no
+/// minimum, and never explored.
 pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
     let (rattlers, contacts, pair_contacts, wall_contacts) = rattlers_and_counts(disks, x);
+    if x.iter().any(|v| !v.is_finite()) {
+        return Jamming {
+            rattlers,
+            contacts,
+            pair_contacts,
+            wall_contacts,
+            label: Label::Unstable,
+            eigenvalues: vec![f64::NAN],
+        };
+    }
     let keep: Vec<usize> = (0..disks.n()).filter(|&i| !rattlers[i]).collect();
     if keep.is_empty() {
         return Jamming {

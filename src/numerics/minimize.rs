@@ -44,7 +44,7 @@ pub fn gradient_descent<L: Landscape + ?Sized>(
     loop {
         let energy = l.energy_gradient(&x, &mut g);
         let max_force = max_abs(&g);
-        let converged = max_force < ftol;
+        let converged = max_force < ftol && energy.is_finite() && x.iter().all(|v| v.is_finite());
         if converged || iterations >= max_iter || !energy.is_finite() || !max_force.is_finite() {
             return Minimized {
                 x,
@@ -108,7 +108,7 @@ pub fn fire<L: Landscape + ?Sized>(l: &L, x0: &[f64], p: FireParams, ftol: f64, 
     loop {
         let energy = l.energy_gradient(&x, &mut g);
         let max_force = max_abs(&g);
-        let converged = max_force < ftol;
+        let converged = max_force < ftol && energy.is_finite() && x.iter().all(|v| v.is_finite());
         if converged || iterations >= max_iter || !energy.is_finite() || !max_force.is_finite() {
             return Minimized {
                 x,
@@ -221,7 +221,7 @@ pub fn newton<L: Landscape + ?Sized>(
             let e = l.energy_gradient(&trial, &mut g_trial);
             force_evals += 1;
             let m = max_abs(&g_trial);
-            if dot(&g_trial, &g_trial) < gnorm {
+            if e.is_finite() && m.is_finite() && dot(&g_trial, &g_trial) < gnorm {
                 std::mem::swap(&mut x, &mut trial);
                 std::mem::swap(&mut g, &mut g_trial);
                 energy = e;
@@ -242,6 +242,6 @@ pub fn newton<L: Landscape + ?Sized>(
         iterations,
         force_evals,
         hessian_evals,
-        converged: max_force < ftol,
+        converged: max_force < ftol && energy.is_finite(),
     }
 }

@@ -174,7 +174,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
                 step = length,
                 "p-rfo step"
             );
-            if norm(&g_trial) < gnorm {
+            if e.is_finite() && m.is_finite() && norm(&g_trial) < gnorm {
                 std::mem::swap(&mut x, &mut trial);
                 std::mem::swap(&mut g, &mut g_trial);
                 energy = e;
@@ -197,7 +197,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
         iterations,
         force_evals,
         hessian_evals,
-        converged: max_force < p.accept,
+        converged: max_force < p.accept && energy.is_finite(),
     }
 }
 /// Number of eigenvalues below `-tol`.

@@ -137,7 +137,8 @@ pub fn run(path: &Path, opts: &RunOptions, shutdown: &AtomicBool) -> Result<RunS
     match store.end_run(&who, run, reason) {
         Ok(()) | Err(StoreError::LeaseLost { .. }) => {}
         Err(e) if result.is_ok() => return Err(e.into()),
-        Err(e) => tracing::warn!("could not record the end of the run: {e}"),
+        // The run's own error is what the user needs; a resume releases the claims.
+        Err(e) => tracing::debug!("could not record the end of the run: {e}"),
     }
     result
 }
