@@ -216,14 +216,17 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
             args.from, start.max_force
         )));
     }
-    let negative = count_negative(&eigenvalues(disks.hessian(&start.coords)), p.negative_tol);
+    // A residual force f leaves rattler modes of about -f/r: only modes below that are real.
+    let threshold = p.negative_tol.max(p.refine.soft_factor * start.max_force);
+    let negative = count_negative(&eigenvalues(disks.hessian(&start.coords)), threshold);
     if negative > 0 {
         return Err(CliError::Usage(format!(
-            "{}: not a minimum: the Hessian has {negative} negative eigenvalue(s) below -{:e} (a saddle?); \
-             run `hydra-batch minimize --from` on it first",
-            args.from, p.negative_tol
+            "{}: not a minimum: the Hessian has {negative} negative eigenvalue(s) below -{threshold:e} \
+             (a saddle?); run `hydra-batch minimize --from` on it first",
+            args.from
         )));
     }
+
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0) as usize)
         .build()

@@ -641,7 +641,11 @@ pub fn connect(
             dx * dx + dy * dy < p.identity.tol
         })
     };
-    let (near_min, near_path, near_home) = descend(disks, &shift(-1.0), d, spacing, &home);
+    let (near_min, mut near_path, near_home) = descend(disks, &shift(-1.0), d, spacing, &home);
+    if near_home {
+        // Arrived within the identity tolerance of the start: the path begins at the start itself.
+        near_path.push(start.coords.clone());
+    }
     let mut iterations = near_min.iterations;
     let mut force_evals = near_min.force_evals;
     let mut cuts = 0;
@@ -704,7 +708,11 @@ pub fn connect(
         path = pick_by_arc_length(&path, d.images);
         energies = path.iter().map(|x| disks.energy(x)).collect();
     }
-    let near = characterise(disks, &near_min.x);
+    let near = if near_home {
+        start.clone()
+    } else {
+        characterise(disks, &near_min.x)
+    };
     let far = characterise(disks, &far_x);
     let finite = |m: &MinimumState| m.energy.is_finite() && m.coords.iter().all(|v| v.is_finite());
     if !finite(&near) || !finite(&far) || path.iter().flatten().any(|v| !v.is_finite()) {
