@@ -1022,7 +1022,8 @@ fn schema_of(db: &Path) -> (i64, Vec<String>, Vec<String>) {
     (int(&c, "PRAGMA user_version"), views, columns)
 }
 
-/// Turn a current store into what schema version 1 wrote: no views, no log10 columns.
+/// Turn a current store into what schema version 1 wrote: no views, no log10 columns, no sample
+/// column (migration 3).
 fn downgrade_to_v1(db: &Path) {
     let c = Connection::open(db).unwrap();
     c.execute_batch(
@@ -1031,6 +1032,7 @@ fn downgrade_to_v1(db: &Path) {
          ALTER TABLE saddles DROP COLUMN log10_energy;
          ALTER TABLE edges DROP COLUMN log10_barrier_forward;
          ALTER TABLE edges DROP COLUMN log10_barrier_backward;
+         ALTER TABLE minima DROP COLUMN sample;
          PRAGMA user_version = 1;",
     )
     .unwrap();
@@ -1057,7 +1059,7 @@ fn migrations() {
 
     // An empty (just initialised) store: current schema, ours, views answer.
     let fresh = init_store(dir.path(), &tiny, "fresh.db");
-    assert_eq!(SCHEMA_VERSION, 2);
+    assert_eq!(SCHEMA_VERSION, 3);
     assert_eq!(schema_of(&fresh), current_schema());
     assert_eq!(int(&open_ro(&fresh), "PRAGMA application_id"), APPLICATION_ID);
     for view in VIEWS {

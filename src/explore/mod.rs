@@ -715,6 +715,16 @@ pub fn connect(
     };
     let far = characterise(disks, &far_x);
     let finite = |m: &MinimumState| m.energy.is_finite() && m.coords.iter().all(|v| v.is_finite());
+    // A saddle where a contact just touches can have no downhill side at all: a descent that ends
+    // no lower than the saddle found no minimum beyond it.
+    let below = |m: &MinimumState| m.energy < saddle.energy - 1e-12 * saddle.energy.abs();
+    if !below(&far) || !below(&near) {
+        tracing::warn!(
+            string = attempt.string,
+            "the descent from a saddle did not go below it; no edge recorded"
+        );
+        return None;
+    }
     if !finite(&near) || !finite(&far) || path.iter().flatten().any(|v| !v.is_finite()) {
         tracing::warn!(
             string = attempt.string,
