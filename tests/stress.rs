@@ -2238,8 +2238,14 @@ fn extreme_jobs_run_to_completion_with_finite_stores() {
         let db = dir.path().join(job.replace(".json", ".db"));
         ok(&["init", "--job", s(&data(job)), "--db", s(&db)]);
         let out = ok(&["run", "--db", s(&db), "--workers", "2", "--quiet"]);
+        // The last line is the summary; warnings (a descent that found no minimum, say) may come
+        // before it.
         assert!(
-            out.stderr.trim_end().lines().count() == 1 && out.stderr.starts_with("done ("),
+            out.stderr
+                .trim_end()
+                .lines()
+                .last()
+                .is_some_and(|l| l.starts_with("done (")),
             "{job}: {}",
             out.stderr
         );
