@@ -1,5 +1,6 @@
 //! Kernel benchmarks: energy + gradient of Hertzian disk packings against a plain all-pairs
-//! baseline, the 19-disk Hessian, and one climbing string in paper and fast mode.
+//! baseline, the 19-disk Hessian, its eigendecomposition and its count of negative modes by
+//! inertia, and one climbing string in paper and fast mode.
 //!
 //! Run with `cargo bench --bench kernel`. The run takes about one minute after compiling (every
 //! group sets its own warm-up, measurement time and sample size). After criterion's groups a
@@ -12,6 +13,7 @@ use hydra_batch::explore::{
 };
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::jamming::Label;
+use hydra_batch::numerics::linalg::{count_below, spectrum};
 use hydra_batch::numerics::minimize::gradient_descent;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -178,6 +180,24 @@ fn bench_hessian(c: &mut Criterion, case19: &Case) {
     group.finish();
 }
 
+/// The 19-disk Hessian: its eigendecomposition (nalgebra's `SymmetricEigen`, sorted) against the
+/// count of its eigenvalues below a threshold by inertia (what the hand-off test asks first).
+fn bench_eigen(c: &mut Criterion, case19: &Case) {
+    let h = case19.disks.hessian(&case19.x);
+    let mut group = c.benchmark_group("eigen");
+    group
+        .warm_up_time(Duration::from_millis(700))
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(30);
+    group.bench_function(BenchmarkId::new("spectrum", case19.n), |b| {
+        b.iter(|| black_box(spectrum(black_box(h.clone()))))
+    });
+    group.bench_function(BenchmarkId::new("count_below", case19.n), |b| {
+        b.iter(|| black_box(count_below(black_box(&h), -1e-6)))
+    });
+    group.finish();
+}
+
 /// Per-string cost measured once in setup.
 struct StringCost {
     mode: &'static str,
@@ -267,6 +287,13 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
     if let Some(case19) = cases.iter().find(|c| c.n == 19) {
         let h = ns_per_call(20_000, || case19.disks.hessian(black_box(&case19.x))[(0, 0)]);
         eprintln!("hessian N=19: {h:.0} ns");
+        let m = case19.disks.hessian(&case19.x);
+        let full = ns_per_call(5_000, || spectrum(black_box(m.clone())).values[0]);
+        let count = ns_per_call(5_000, || count_below(black_box(&m), -1e-6).unwrap_or(0) as f64);
+        eprintln!(
+            "Hessian N=19: eigendecomposition {full:.0} ns, negative modes by inertia {count:.0} ns ({:.1}x)",
+            full / count
+        );
     }
     eprintln!("strings from the reference minimum (setup run)");
     eprintln!(
@@ -291,6 +318,7 @@ fn main() {
     let cases: Vec<Case> = SIZES.iter().map(|&n| dense_case(n)).collect();
     bench_energy_gradient(&mut c, &cases);
     bench_hessian(&mut c, &cases[0]);
+    bench_eigen(&mut c, &cases[0]);
     let disks = HertzDisks::paper();
     let start = reference_minimum(&disks);
     let strings = bench_strings(&mut c, &disks, &start);

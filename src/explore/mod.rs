@@ -13,7 +13,7 @@ use crate::model::{max_abs, HertzDisks, Landscape};
 use crate::numerics::flow;
 use crate::numerics::identity::Identity;
 use crate::numerics::jamming::{self, Jamming, Label};
-use crate::numerics::linalg::{dot, eigenvalues, spectrum};
+use crate::numerics::linalg::{count_below, dot, eigenvalues, spectrum};
 use crate::numerics::minimize::{self, Minimized, NewtonTarget};
 use crate::numerics::saddle::{count_negative, refine_saddle};
 use crate::numerics::string::{self, Images, StringStop};
@@ -259,9 +259,15 @@ pub fn run_string(
                 }
             };
             cost.2 += 1;
-            let s = spectrum(disks.hessian(x));
+            // The index first, by inertia (most tests end there), then the mode's overlap.
+            let hessian = disks.hessian(x);
+            if count_below(&hessian, -h.negative_tol) != Some(1) {
+                failed();
+                return false;
+            }
+            let s = spectrum(hessian);
             let v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
-            if count_negative(&s.values, h.negative_tol) != 1 || dot(&v, tau).abs() < h.min_overlap {
+            if dot(&v, tau).abs() < h.min_overlap {
                 failed();
                 return false;
             }

@@ -74,9 +74,50 @@ pub trait Landscape: Sync {
 
 /// Largest absolute component of a vector (the max-force norm when applied to a gradient); NaN if
 /// any component is NaN (`f64::max` would silently skip it and report a NaN gradient as zero force).
+///
+/// Four independent running maxima, merged at the end: a maximum does not depend on the order,
+/// so the result is the single pass's, without its chain of dependent compare-and-selects (the
+/// climbing loop takes it over every image's velocity each step).
 pub fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(
-        0.0_f64,
-        |m, a| if a.abs() > m || a.is_nan() { a.abs() } else { m },
-    )
+    let pick = |m: f64, a: f64| if a.abs() > m || a.is_nan() { a.abs() } else { m };
+    let chunks = v.chunks_exact(4);
+    let tail = chunks.remainder().iter().fold(0.0_f64, |m, &a| pick(m, a));
+    let lanes = chunks.fold([0.0_f64; 4], |mut m, c| {
+        for l in 0..4 {
+            m[l] = pick(m[l], c[l]);
+        }
+        m
+    });
+    lanes.iter().fold(tail, |m, &a| pick(m, a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::max_abs;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn max_abs_is_the_single_pass_maximum() {
+        let single = |v: &[f64]| {
+            v.iter().fold(
+                0.0_f64,
+                |m, a| if a.abs() > m || a.is_nan() { a.abs() } else { m },
+            )
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for len in [0usize, 1, 3, 4, 5, 38, 570, 571] {
+            for nan in [None, Some(0), Some(len / 2), Some(len.saturating_sub(1))] {
+                let mut v: Vec<f64> = (0..len).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                if let (Some(k), true) = (nan, len > 0) {
+                    v[k] = f64::NAN;
+                }
+                let (got, want) = (max_abs(&v), single(&v));
+                assert!(
+                    got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                    "len {len}, NaN at {nan:?}: {got} vs {want}"
+                );
+                assert_eq!(got.is_nan(), nan.is_some() && len > 0);
+            }
+        }
+    }
 }

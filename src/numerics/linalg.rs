@@ -1,6 +1,6 @@
 //! Small dense symmetric eigenproblems (the Hessians of up to a few hundred disks).
 
-use nalgebra::{DMatrix, SymmetricEigen};
+use nalgebra::{DMatrix, SymmetricEigen, SymmetricTridiagonal};
 
 /// Eigenvalues in ascending order and the matching eigenvectors (as columns).
 pub struct Spectrum {
@@ -59,6 +59,37 @@ pub fn spectrum(h: DMatrix<f64>) -> Spectrum {
     }
 }
 
+/// The number of eigenvalues of the symmetric `h` below `x`, without computing them: Sylvester's
+/// law of inertia on `T - x I`, `T` the Householder tridiagonal form (orthogonally similar to
+/// `h`), whose `LDL^T` pivots are the Sturm sequence `q_0 = d_0 - x`, `q_i = d_i - x - e_(i-1)^2 /
+/// q_(i-1)`; a pivot that vanishes is replaced by `-pivmin` (as LAPACK's `dstebz`). A fifth of
+/// a full decomposition's cost for the 19-disk Hessian: the hand-off test rejects most points on
+/// their index alone. None for a non-finite matrix.
+pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
+    if !h.iter().all(|v| v.is_finite()) || !x.is_finite() {
+        return None;
+    }
+    let (d, e) = SymmetricTridiagonal::new(h.clone()).unpack_tridiagonal();
+    if !d.iter().chain(e.iter()).all(|v| v.is_finite()) {
+        return None;
+    }
+    let largest_e2 = e.iter().fold(1.0_f64, |m, v| m.max(v * v));
+    let pivmin = f64::MIN_POSITIVE * largest_e2;
+    let mut count = 0;
+    let mut q = 1.0_f64;
+    for (i, di) in d.iter().enumerate() {
+        let coupling = if i == 0 { 0.0 } else { e[i - 1] * e[i - 1] / q };
+        q = di - x - coupling;
+        if q.abs() < pivmin {
+            q = -pivmin;
+        }
+        if q < 0.0 {
+            count += 1;
+        }
+    }
+    Some(count)
+}
+
 /// Eigenvalues only, ascending.
 pub fn eigenvalues(h: DMatrix<f64>) -> Vec<f64> {
     let (mut v, _) = decompose(h, true);
@@ -98,4 +129,76 @@ pub fn largest_eigenvalue(h: &DMatrix<f64>, iterations: usize) -> f64 {
         std::mem::swap(&mut v, &mut w);
     }
     estimate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Symmetric test matrices: dense random, sparse (mostly zero, like a Hessian with few
+    /// contacts) with entries over 14 decades, repeated eigenvalues, diagonal, and zero.
+    fn matrices() -> Vec<DMatrix<f64>> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut out = Vec::new();
+        for n in [1usize, 2, 3, 5, 16, 38, 64] {
+            let dense = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+            out.push(&dense + dense.transpose());
+            let mut sparse = DMatrix::zeros(n, n);
+            for _ in 0..n {
+                let (i, j) = (rng.gen_range(0..n), rng.gen_range(0..n));
+                let v = rng.gen_range(-1.0..1.0) * 10f64.powi(rng.gen_range(-12..2));
+                sparse[(i, j)] += v;
+                sparse[(j, i)] += v;
+            }
+            out.push(sparse);
+            // Q diag(0, 0, 0, 1, 1, 1, ...) Q^T - 0.5: repeated eigenvalues.
+            let q = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0)).qr().q();
+            let d = DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |i, _| (i / 3) as f64 - 0.5));
+            out.push(&q * d * q.transpose());
+            out.push(DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |i, _| {
+                (i as f64 - 2.5) * 1e-3
+            })));
+            out.push(DMatrix::zeros(n, n));
+        }
+        out
+    }
+
+    #[test]
+    fn count_below_agrees_with_the_spectrum() {
+        for h in matrices() {
+            let n = h.nrows();
+            let scale = h.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let values = spectrum(h.clone()).values;
+            // Away from every eigenvalue by more than the decompositions' rounding, the counts agree.
+            let probes = values
+                .iter()
+                .flat_map(|v| [v - 1e-3 * (1.0 + v.abs()), v + 1e-3 * (1.0 + v.abs())])
+                .chain([-1e-6, 0.0, 1e-6]);
+            for x in probes {
+                if values
+                    .iter()
+                    .any(|v| (v - x).abs() <= 1e-12 * (1.0 + scale) * n as f64)
+                {
+                    continue;
+                }
+                let expected = values.iter().filter(|&&v| v < x).count();
+                assert_eq!(
+                    count_below(&h, x),
+                    Some(expected),
+                    "n {n}, x {x}, values {values:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn count_below_refuses_non_finite_input() {
+        let mut h = DMatrix::<f64>::identity(4, 4);
+        assert_eq!(count_below(&h, 2.0), Some(4));
+        assert_eq!(count_below(&h, f64::NAN), None);
+        h[(1, 2)] = f64::NAN;
+        h[(2, 1)] = f64::NAN;
+        assert_eq!(count_below(&h, 0.0), None);
+    }
 }

@@ -139,6 +139,28 @@ impl Images {
     }
 }
 
+/// `(v . q, v . v)`, each summed in four interleaved partial sums `k mod 4` (then the tail)
+/// added as `((s0 + s1) + (s2 + s3)) + tail`.
+fn turn_and_speed2(v: &[f64], q: &[f64]) -> (f64, f64) {
+    let (cv, cq) = (v.chunks_exact(4), q.chunks_exact(4));
+    let (rv, rq) = (cv.remainder(), cq.remainder());
+    let (mut t, mut s) = ([0.0_f64; 4], [0.0_f64; 4]);
+    for (a, b) in cv.zip(cq) {
+        for l in 0..4 {
+            t[l] += a[l] * b[l];
+            s[l] += a[l] * a[l];
+        }
+    }
+    let (tt, ts) = rv
+        .iter()
+        .zip(rq)
+        .fold((0.0_f64, 0.0_f64), |(x, y), (a, b)| (x + a * b, y + a * a));
+    (
+        ((t[0] + t[1]) + (t[2] + t[3])) + tt,
+        ((s[0] + s[1]) + (s[2] + s[3])) + ts,
+    )
+}
+
 /// A test of the climbing image (coordinates, unit tangent, max force) that ends the climb when
 /// true.
 pub type HandOffTest<'a> = dyn FnMut(&[f64], &[f64], f64) -> bool + 'a;
@@ -345,13 +367,11 @@ pub fn climb<L: Landscape + ?Sized>(
         }
         // A velocity that reverses the last one and grows is a stiff mode oscillating with
         // a growing amplitude: the step is above the stability limit somewhere along the string
-        // (the curvature there is higher than at the start). Both sums in one pass, each in
-        // `dot`'s order; |previous|^2 is the last iteration's |velocity|^2.
+        // (the curvature there is higher than at the start). Both sums in one pass, each over
+        // four interleaved partial sums (no chain of dependent additions); |previous|^2 is the
+        // last iteration's |velocity|^2.
         if p.stability.is_some() {
-            let (turn, speed2) = velocity
-                .iter()
-                .zip(&previous)
-                .fold((0.0_f64, 0.0_f64), |(t, s), (v, q)| (t + v * q, s + v * v));
+            let (turn, speed2) = turn_and_speed2(&velocity, &previous);
             if iterations > 1 && turn < 0.0 && speed2 > previous_speed2 {
                 dt_max *= 0.5;
             }
@@ -483,6 +503,19 @@ pub fn relax<L: Landscape + ?Sized>(
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn turn_and_speed2_are_the_dot_products() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for len in [0usize, 1, 3, 4, 5, 38, 570] {
+            let v: Vec<f64> = (0..len).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let q: Vec<f64> = (0..len).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let (t, s) = turn_and_speed2(&v, &q);
+            let (et, es) = (dot(&v, &q), dot(&v, &v));
+            assert!((t - et).abs() <= 1e-14 * (1.0 + es), "len {len}: {t} vs {et}");
+            assert!((s - es).abs() <= 1e-14 * (1.0 + es), "len {len}: {s} vs {es}");
+        }
+    }
 
     #[test]
     fn max_change_is_the_single_pass_maximum() {
