@@ -1056,3 +1056,29 @@ fn largest_eigenvalue_estimate_at_minima() {
     let a = DMatrix::from_iterator(3, 3, a.iter().cloned());
     assert!((largest_eigenvalue(&a, 200) - 3.0).abs() < 1e-9);
 }
+
+/// A state on the descent from a saddle of the paper's system (max force 9.8e-7) whose minimum
+/// has a disk just touching a wall: the wall's Hessian entry switches between 1 and 0 as it
+/// touches and lets go, and Newton alternates between a point where that force vanishes and one
+/// where the others do (every other step raises |g|). A Newton that stops at the first rise ends
+/// at a max force of 1.0e-11; the polish must get below the 1e-12 that stored minima need, stay
+/// where it started (the basin's minimum is 1.1e-4 away), and end at a jammed minimum.
+#[test]
+fn newton_polish_gets_through_a_wall_contact_that_opens_and_closes() {
+    let d = HertzDisks::paper();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/newton-alternating.json"
+    ))
+    .expect("tests/data/newton-alternating.json");
+    let x: Vec<f64> = serde_json::from_str(&text).expect("a JSON array of coordinates");
+    let mut g = vec![0.0; x.len()];
+    d.energy_gradient(&x, &mut g);
+    assert!(max_abs(&g) > 1e-7 && max_abs(&g) < 1e-6);
+    let m = newton(&d, &x, NewtonTarget::Minimum, 1e-15, 60);
+    assert!(m.max_force < 1e-12, "max force {:e}", m.max_force);
+    let moved = x.iter().zip(&m.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved < 1e-3, "moved {moved:e}");
+    assert_eq!(analyse(&d, &m.x).label, Label::Jammed);
+    assert!(m.energy < d.energy(&x));
+}

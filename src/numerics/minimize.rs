@@ -167,11 +167,17 @@ pub enum NewtonTarget {
 
 /// Largest coordinate change of one Newton step.
 const NEWTON_MAX_STEP: f64 = 0.01;
+/// Below this max force, a Newton step that no halving makes lower `|g|` is taken in full, at
+/// most `NONMONOTONE_STEPS` times in a row (see [`newton`]).
+const NONMONOTONE_FORCE: f64 = 1e-8;
+const NONMONOTONE_STEPS: u32 = 3;
 
 /// Newton iteration with the analytic Hessian: `dx = -sum_k (v_k . g) / lambda_k v_k` over the
 /// modes with `|lambda_k| > 1e-12 max |lambda|` (the pseudo-inverse; free rattlers have exact
 /// zero modes). A step is cut to at most 0.01 per coordinate and halved until it lowers
-/// `|g|`. Stops when the max force is below `ftol` or `|g|` stops decreasing.
+/// `|g|`; below a max force of 1e-8, up to 3 full steps in a row may raise it (a contact at the
+/// edge of its range makes the iteration alternate). Stops when the max force is below `ftol`,
+/// at `max_iter`, or when `|g|` stops decreasing; returns the point of lowest max force seen.
 pub fn newton<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -187,6 +193,9 @@ pub fn newton<L: Landscape + ?Sized>(
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
     let mut trial = vec![0.0; n];
     let mut g_trial = vec![0.0; n];
+    let mut best: Best = (x.clone(), energy, max_force).into();
+    // Full steps taken in a row that did not lower |g|.
+    let mut uphill = 0;
     while max_force >= ftol && iterations < max_iter && max_force.is_finite() {
         iterations += 1;
         let s = spectrum(l.hessian(&x));
@@ -214,6 +223,7 @@ pub fn newton<L: Landscape + ?Sized>(
         }
         let mut improved = false;
         let gnorm = dot(&g, &g);
+        let full = step.clone();
         for _ in 0..8 {
             for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
                 *t = xa + sa;
@@ -231,10 +241,40 @@ pub fn newton<L: Landscape + ?Sized>(
             }
             step.iter_mut().for_each(|a| *a *= 0.5);
         }
-        if !improved {
+        if improved {
+            uphill = 0;
+        } else if max_force < NONMONOTONE_FORCE && uphill < NONMONOTONE_STEPS {
+            // A contact at the edge of its range (a wall or pair overlap near zero: the
+            // Hessian jumps as it opens and closes) makes the iteration alternate between a
+            // point where that force is zero and one where the others are; every other step
+            // raises |g|, the pair of steps lowers it by orders of magnitude. Take the full step
+            // and keep the best point seen.
+            uphill += 1;
+            for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&full) {
+                *t = xa + sa;
+            }
+            let e = l.energy_gradient(&trial, &mut g_trial);
+            force_evals += 1;
+            let m = max_abs(&g_trial);
+            if !(e.is_finite() && m.is_finite()) {
+                break;
+            }
+            std::mem::swap(&mut x, &mut trial);
+            std::mem::swap(&mut g, &mut g_trial);
+            energy = e;
+            max_force = m;
+        } else {
             break;
         }
+        if max_force < best.max_force {
+            best = (x.clone(), energy, max_force).into();
+        }
     }
+    let (x, energy, max_force) = if best.max_force < max_force {
+        (best.x, best.energy, best.max_force)
+    } else {
+        (x, energy, max_force)
+    };
     Minimized {
         x,
         energy,
@@ -243,5 +283,18 @@ pub fn newton<L: Landscape + ?Sized>(
         force_evals,
         hessian_evals,
         converged: max_force < ftol && energy.is_finite(),
+    }
+}
+
+/// The best point of an iteration (lowest max force).
+struct Best {
+    x: Vec<f64>,
+    energy: f64,
+    max_force: f64,
+}
+
+impl From<(Vec<f64>, f64, f64)> for Best {
+    fn from((x, energy, max_force): (Vec<f64>, f64, f64)) -> Self {
+        Self { x, energy, max_force }
     }
 }
