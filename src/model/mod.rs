@@ -75,20 +75,40 @@ pub trait Landscape: Sync {
 /// Largest absolute component of a vector (the max-force norm when applied to a gradient); NaN if
 /// any component is NaN (`f64::max` would silently skip it and report a NaN gradient as zero force).
 ///
-/// Four independent running maxima, merged at the end: a maximum does not depend on the order,
-/// so the result is the single pass's, without its chain of dependent compare-and-selects (the
-/// climbing loop takes it over every image's velocity each step).
+/// With the sign bit cleared, the bit patterns of doubles order as their magnitudes, and every NaN
+/// lies above infinity: the maximum of `bits & !(1 << 63)` as an integer is the largest magnitude,
+/// or a NaN. Eight independent running maxima, merged at the end (a maximum does not depend on the
+/// order), compiled for AVX2 where the CPU has it (64-bit integer compares, four lanes): the
+/// climbing loop takes this over every image's velocity each step, where a chain of dependent
+/// compare-and-selects cost as much as a force evaluation.
 pub fn max_abs(v: &[f64]) -> f64 {
-    let pick = |m: f64, a: f64| if a.abs() > m || a.is_nan() { a.abs() } else { m };
-    let chunks = v.chunks_exact(4);
-    let tail = chunks.remainder().iter().fold(0.0_f64, |m, &a| pick(m, a));
-    let lanes = chunks.fold([0.0_f64; 4], |mut m, c| {
-        for l in 0..4 {
-            m[l] = pick(m[l], c[l]);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (just detected), all that `max_abs_avx2` requires.
+        return unsafe { max_abs_avx2(v) };
+    }
+    max_abs_bits(v)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn max_abs_avx2(v: &[f64]) -> f64 {
+    max_abs_bits(v)
+}
+
+#[inline(always)]
+fn max_abs_bits(v: &[f64]) -> f64 {
+    const MAGNITUDE: u64 = !(1 << 63);
+    let bits = |a: &f64| (a.to_bits() & MAGNITUDE) as i64;
+    let chunks = v.chunks_exact(8);
+    let tail = chunks.remainder().iter().map(bits).fold(0, i64::max);
+    let lanes = chunks.fold([0_i64; 8], |mut m, c| {
+        for l in 0..8 {
+            m[l] = m[l].max(bits(&c[l]));
         }
         m
     });
-    lanes.iter().fold(tail, |m, &a| pick(m, a))
+    f64::from_bits(lanes.iter().fold(tail, |m, &a| m.max(a)) as u64)
 }
 
 #[cfg(test)]
