@@ -175,8 +175,8 @@ const NONMONOTONE_STEPS: u32 = 3;
 /// Newton iteration with the analytic Hessian: `dx = -sum_k (v_k . g) / lambda_k v_k` over the
 /// modes with `|lambda_k| > 1e-12 max |lambda|` (the pseudo-inverse; free rattlers have exact
 /// zero modes). A step is cut to at most 0.01 per coordinate and halved until it lowers
-/// `|g|`; below a max force of 1e-8, up to 3 full steps in a row may raise it (a contact at the
-/// edge of its range makes the iteration alternate). Stops when the max force is below `ftol`,
+/// `|g|`; below a max force of 1e-8, up to 3 full steps in a row may raise it (a wall contact
+/// that opens and closes makes the iteration alternate). Stops when the max force is below `ftol`,
 /// at `max_iter`, or when `|g|` stops decreasing; returns the point of lowest max force seen.
 pub fn newton<L: Landscape + ?Sized>(
     l: &L,
@@ -193,7 +193,8 @@ pub fn newton<L: Landscape + ?Sized>(
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
     let mut trial = vec![0.0; n];
     let mut g_trial = vec![0.0; n];
-    let mut best: Best = (x.clone(), energy, max_force).into();
+    // The point of lowest max force seen: (x, energy, max force).
+    let mut best = (x.clone(), energy, max_force);
     // Full steps taken in a row that did not lower |g|.
     let mut uphill = 0;
     while max_force >= ftol && iterations < max_iter && max_force.is_finite() {
@@ -244,11 +245,11 @@ pub fn newton<L: Landscape + ?Sized>(
         if improved {
             uphill = 0;
         } else if max_force < NONMONOTONE_FORCE && uphill < NONMONOTONE_STEPS {
-            // A contact at the edge of its range (a wall or pair overlap near zero: the
-            // Hessian jumps as it opens and closes) makes the iteration alternate between a
-            // point where that force is zero and one where the others are; every other step
-            // raises |g|, the pair of steps lowers it by orders of magnitude. Take the full step
-            // and keep the best point seen.
+            // A disk just touching a wall (the wall's Hessian entry jumps between kappa and 0
+            // as the contact opens and closes) makes the iteration alternate between a point
+            // where that force is zero and one where the others are; every other step raises
+            // |g|, the pair of steps lowers it by orders of magnitude. Take the full step and
+            // keep the best point seen.
             uphill += 1;
             for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&full) {
                 *t = xa + sa;
@@ -266,12 +267,12 @@ pub fn newton<L: Landscape + ?Sized>(
         } else {
             break;
         }
-        if max_force < best.max_force {
-            best = (x.clone(), energy, max_force).into();
+        if max_force < best.2 {
+            best = (x.clone(), energy, max_force);
         }
     }
-    let (x, energy, max_force) = if best.max_force < max_force {
-        (best.x, best.energy, best.max_force)
+    let (x, energy, max_force) = if best.2 < max_force {
+        best
     } else {
         (x, energy, max_force)
     };
@@ -283,18 +284,5 @@ pub fn newton<L: Landscape + ?Sized>(
         force_evals,
         hessian_evals,
         converged: max_force < ftol && energy.is_finite(),
-    }
-}
-
-/// The best point of an iteration (lowest max force).
-struct Best {
-    x: Vec<f64>,
-    energy: f64,
-    max_force: f64,
-}
-
-impl From<(Vec<f64>, f64, f64)> for Best {
-    fn from((x, energy, max_force): (Vec<f64>, f64, f64)) -> Self {
-        Self { x, energy, max_force }
     }
 }
