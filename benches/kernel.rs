@@ -291,7 +291,7 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
         let full = ns_per_call(5_000, || spectrum(black_box(m.clone())).values[0]);
         let count = ns_per_call(5_000, || count_below(black_box(&m), -1e-6).unwrap_or(0) as f64);
         eprintln!(
-            "Hessian N=19: eigendecomposition {full:.0} ns, negative modes by inertia {count:.0} ns ({:.1}x)",
+            "eigen N=19: eigendecomposition {full:.0} ns, negative modes by inertia {count:.0} ns ({:.1}x)",
             full / count
         );
     }

@@ -23,12 +23,12 @@
 
 mod common;
 
+use common::reference_descent;
+
 use hydra_batch::explore::{
-    characterise, connect, run_string, string_seed, Connection, Method, MinimumState, Outcome, SearchParams,
-    StringAttempt,
+    connect, run_string, string_seed, Connection, Method, MinimumState, Outcome, SearchParams, StringAttempt,
 };
 use hydra_batch::model::{max_abs, HertzDisks, Landscape};
-use hydra_batch::numerics::flow::gradient_flow;
 use hydra_batch::numerics::identity::Identity;
 use hydra_batch::numerics::jamming;
 use hydra_batch::numerics::minimize::{newton, NewtonTarget};
@@ -74,35 +74,6 @@ struct Tally {
 fn exact_saddle(disks: &HertzDisks, x: &[f64]) -> (Vec<f64>, f64) {
     let m = newton(disks, x, NewtonTarget::Stationary, 1e-16, 60);
     (m.x, m.energy)
-}
-
-/// The minimum the accurate gradient flow reaches from `saddle + sign push v`, polished, with the
-/// smallest push of 1e-5, 1e-4, 1e-3, 1e-2 that goes downhill (Hertz contacts that barely touch
-/// make the saddle's quadratic region tiny), so the flow follows the steepest-descent path out
-/// of the saddle.
-fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign: f64) -> MinimumState {
-    let e = disks.energy(saddle);
-    let x0 = [1e-5, 1e-4, 1e-3, 1e-2]
-        .iter()
-        .map(|push| {
-            saddle
-                .iter()
-                .zip(mode)
-                .map(|(x, v)| x + sign * push * v)
-                .collect::<Vec<f64>>()
-        })
-        .find(|x| disks.energy(x) < e)
-        .unwrap_or_else(|| {
-            saddle
-                .iter()
-                .zip(mode)
-                .map(|(x, v)| x + sign * 1e-2 * v)
-                .collect()
-        });
-    let flow = gradient_flow(disks, &x0, 1e-12, 1e-12, 1e-10, 50_000_000);
-    let polished = newton(disks, &flow.x, NewtonTarget::Minimum, 1e-15, 60);
-    let moved = Identity::max_displacement2(&polished.x, &flow.x).sqrt();
-    characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
 }
 
 fn unstable_mode(disks: &HertzDisks, x: &[f64], tangent: &[f64]) -> Vec<f64> {

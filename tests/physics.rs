@@ -1058,11 +1058,12 @@ fn largest_eigenvalue_estimate_at_minima() {
 }
 
 /// A state on the descent from a saddle of the paper's system (max force 9.8e-7) whose minimum
-/// has a disk just touching a wall: the wall's Hessian entry switches between 1 and 0 as it
-/// touches and lets go, and Newton alternates between a point where that force vanishes and one
-/// where the others do (every other step raises |g|). A Newton that stops at the first rise ends
-/// at a max force of 1.0e-11; the polish must get below the 1e-12 that stored minima need, stay
-/// where it started (the basin's minimum is 1.1e-4 away), and end at a jammed minimum.
+/// has a disk just touching a wall: the wall's Hessian entry switches between kappa (1 here) and
+/// 0 as it touches and lets go, and Newton alternates between a point where that force vanishes
+/// and one where the others do (every other step raises |g|). A Newton that stops at the first
+/// rise ends at a max force of 1.0e-11; the polish must get below the 1e-12 that stored minima
+/// need, stay in its basin (within the descent's 1e-3 acceptance; its minimum is 1.1e-4 away) and
+/// end at a jammed minimum.
 #[test]
 fn newton_polish_gets_through_a_wall_contact_that_opens_and_closes() {
     let d = HertzDisks::paper();

@@ -1,13 +1,18 @@
-//! What the tradeoff benchmark and the tuning example share: their minima.
+//! What the tradeoff benchmark and the examples share: their minima, and the accurate descent
+//! that descents are judged against.
 
 use hydra_batch::explore::{
     characterise, find_minimum, random_configuration, Method, MinimizeParams, MinimumState,
 };
-use hydra_batch::model::HertzDisks;
+use hydra_batch::model::{HertzDisks, Landscape};
+use hydra_batch::numerics::flow::gradient_flow;
+use hydra_batch::numerics::identity::Identity;
 use hydra_batch::numerics::jamming::Label;
+use hydra_batch::numerics::minimize::{newton, NewtonTarget};
 
 /// The benchmark's minima: the reference minimum, then jammed minima from random starts
 /// (seeds 1, 2, ... in order, so the same `count` always gives the same minima).
+#[allow(dead_code)] // (the descent check includes this module and explores nothing)
 pub fn minima(disks: &HertzDisks, count: usize) -> Vec<MinimumState> {
     let text = std::fs::read_to_string("tests/data/start-minimum.json").expect("reference minimum");
     let v: serde_json::Value = serde_json::from_str(&text).expect("json");
@@ -24,4 +29,34 @@ pub fn minima(disks: &HertzDisks, count: usize) -> Vec<MinimumState> {
         seed += 1;
     }
     out
+}
+
+/// The minimum the accurate gradient flow reaches from `saddle + sign push v`, polished, with the
+/// smallest push of 1e-5, 1e-4, 1e-3, 1e-2 that goes downhill (Hertz contacts that barely touch
+/// make the saddle's quadratic region tiny), so the flow follows the steepest-descent path out
+/// of the saddle.
+#[allow(dead_code)] // (the tuning example includes this module and does not descend)
+pub fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign: f64) -> MinimumState {
+    let e = disks.energy(saddle);
+    let x0 = [1e-5, 1e-4, 1e-3, 1e-2]
+        .iter()
+        .map(|push| {
+            saddle
+                .iter()
+                .zip(mode)
+                .map(|(x, v)| x + sign * push * v)
+                .collect::<Vec<f64>>()
+        })
+        .find(|x| disks.energy(x) < e)
+        .unwrap_or_else(|| {
+            saddle
+                .iter()
+                .zip(mode)
+                .map(|(x, v)| x + sign * 1e-2 * v)
+                .collect()
+        });
+    let flow = gradient_flow(disks, &x0, 1e-12, 1e-12, 1e-10, 50_000_000);
+    let polished = newton(disks, &flow.x, NewtonTarget::Minimum, 1e-15, 60);
+    let moved = Identity::max_displacement2(&polished.x, &flow.x).sqrt();
+    characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
 }

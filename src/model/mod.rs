@@ -80,7 +80,7 @@ pub trait Landscape: Sync {
 /// or a NaN. Eight independent running maxima, merged at the end (a maximum does not depend on the
 /// order), compiled for AVX2 where the CPU has it (64-bit integer compares, four lanes): the
 /// climbing loop takes this over every image's velocity each step, where a chain of dependent
-/// compare-and-selects cost as much as a force evaluation.
+/// compare-and-selects costs as much as a force evaluation.
 pub fn max_abs(v: &[f64]) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -139,5 +139,22 @@ mod tests {
                 assert_eq!(got.is_nan(), nan.is_some() && len > 0);
             }
         }
+        // Signed zeros, infinities and NaNs of either sign, in every lane position.
+        for special in [-0.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN] {
+            for at in 0..11 {
+                let mut v: Vec<f64> = (0..11).map(|k| (k as f64 - 5.0) * 0.1).collect();
+                v[at] = special;
+                let (got, want) = (max_abs(&v), single(&v));
+                assert!(
+                    got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                    "{special} at {at}: {got} vs {want}"
+                );
+            }
+            let mut both = vec![1.0; 9];
+            both[2] = f64::INFINITY;
+            both[7] = special;
+            assert_eq!(max_abs(&both).is_nan(), special.is_nan());
+        }
+        assert_eq!(max_abs(&[-0.0, -0.0]).to_bits(), 0.0_f64.to_bits());
     }
 }

@@ -62,12 +62,16 @@ pub fn spectrum(h: DMatrix<f64>) -> Spectrum {
 /// The number of eigenvalues of the symmetric `h` below `x`, without computing them: Sylvester's
 /// law of inertia on `T - x I`, `T` the Householder tridiagonal form (orthogonally similar to
 /// `h`), whose `LDL^T` pivots are the Sturm sequence `q_0 = d_0 - x`, `q_i = d_i - x - e_(i-1)^2 /
-/// q_(i-1)`; a pivot that vanishes is replaced by `-pivmin` (as LAPACK's `dstebz`). A fifth of
-/// a full decomposition's cost for the 19-disk Hessian: the hand-off test rejects most points on
-/// their index alone. None for a non-finite matrix.
+/// q_(i-1)`; a pivot below `pivmin = MIN_POSITIVE max(1, max e_i^2)` in magnitude is replaced by
+/// `-pivmin` (as LAPACK's `dstebz`), so an eigenvalue exactly at `x` counts as below it. A fifth
+/// of a full decomposition's cost for the 19-disk Hessian: the hand-off test rejects most points
+/// on their index alone. None for a non-finite matrix or `x`, or a non-finite tridiagonal form.
 pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     if !h.iter().all(|v| v.is_finite()) || !x.is_finite() {
         return None;
+    }
+    if h.nrows() == 0 {
+        return Some(0);
     }
     let (d, e) = SymmetricTridiagonal::new(h.clone()).unpack_tridiagonal();
     if !d.iter().chain(e.iter()).all(|v| v.is_finite()) {
@@ -170,10 +174,13 @@ mod tests {
             let n = h.nrows();
             let scale = h.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
             let values = spectrum(h.clone()).values;
-            // Away from every eigenvalue by more than the decompositions' rounding, the counts agree.
+            // Away from every eigenvalue by more than the decompositions' rounding, the counts
+            // agree: just beside each eigenvalue, and midway between neighbours (the tiny ones of
+            // the sparse matrices included).
             let probes = values
                 .iter()
                 .flat_map(|v| [v - 1e-3 * (1.0 + v.abs()), v + 1e-3 * (1.0 + v.abs())])
+                .chain(values.windows(2).map(|w| 0.5 * (w[0] + w[1])))
                 .chain([-1e-6, 0.0, 1e-6]);
             for x in probes {
                 if values
@@ -190,6 +197,14 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn count_below_survives_a_vanishing_pivot_and_an_empty_matrix() {
+        // [[0, 1], [1, 0]] at 0: the first pivot is exactly zero; the eigenvalues are -1 and 1.
+        let h = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 1.0, 0.0]);
+        assert_eq!(count_below(&h, 0.0), Some(1));
+        assert_eq!(count_below(&DMatrix::<f64>::zeros(0, 0), 0.0), Some(0));
     }
 
     #[test]

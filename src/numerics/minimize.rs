@@ -167,17 +167,20 @@ pub enum NewtonTarget {
 
 /// Largest coordinate change of one Newton step.
 const NEWTON_MAX_STEP: f64 = 0.01;
-/// Below this max force, a Newton step that no halving makes lower `|g|` is taken in full, at
-/// most `NONMONOTONE_STEPS` times in a row (see [`newton`]).
-const NONMONOTONE_FORCE: f64 = 1e-8;
+/// Between these max forces, a Newton step (not cut to `NEWTON_MAX_STEP`) that no halving makes
+/// lower `|g|` is taken in full (see [`newton`]); below the lower one the force is at the
+/// rounding level of the gradient and a stall is the end.
+const NONMONOTONE_FORCE: std::ops::Range<f64> = 1e-13..1e-8;
+/// Such full steps in a row, at most.
 const NONMONOTONE_STEPS: u32 = 3;
 
 /// Newton iteration with the analytic Hessian: `dx = -sum_k (v_k . g) / lambda_k v_k` over the
 /// modes with `|lambda_k| > 1e-12 max |lambda|` (the pseudo-inverse; free rattlers have exact
 /// zero modes). A step is cut to at most 0.01 per coordinate and halved until it lowers
-/// `|g|`; below a max force of 1e-8, up to 3 full steps in a row may raise it (a wall contact
-/// that opens and closes makes the iteration alternate). Stops when the max force is below `ftol`,
-/// at `max_iter`, or when `|g|` stops decreasing; returns the point of lowest max force seen.
+/// `|g|`; at max forces from 1e-13 to 1e-8, up to 3 uncut full steps in a row may raise it (a
+/// wall contact that opens and closes makes the iteration alternate). Stops when the max force
+/// is below `ftol`, at `max_iter`, or when `|g|` stops decreasing; returns the point of lowest
+/// max force seen (steps are accepted on `|g|`, the 2-norm, so that can be an earlier point).
 pub fn newton<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -219,7 +222,8 @@ pub fn newton<L: Landscape + ?Sized>(
             }
         }
         let biggest = max_abs(&step);
-        if biggest > NEWTON_MAX_STEP {
+        let capped = biggest > NEWTON_MAX_STEP;
+        if capped {
             step.iter_mut().for_each(|a| *a *= NEWTON_MAX_STEP / biggest);
         }
         let mut improved = false;
@@ -244,7 +248,7 @@ pub fn newton<L: Landscape + ?Sized>(
         }
         if improved {
             uphill = 0;
-        } else if max_force < NONMONOTONE_FORCE && uphill < NONMONOTONE_STEPS {
+        } else if NONMONOTONE_FORCE.contains(&max_force) && !capped && uphill < NONMONOTONE_STEPS {
             // A disk just touching a wall (the wall's Hessian entry jumps between kappa and 0
             // as the contact opens and closes) makes the iteration alternate between a point
             // where that force is zero and one where the others are; every other step raises
