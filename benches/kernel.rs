@@ -7,7 +7,8 @@
 //! summary table (measured with a plain `Instant` loop in the same run) is printed to stderr, so
 //! the library/baseline ratio is visible even when criterion's output is filtered.
 
-use criterion::{BenchmarkId, Criterion, SamplingMode};
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, BenchmarkId, Criterion, SamplingMode};
 use hydra_batch::explore::{
     characterise, random_configuration, run_string, string_seed, MinimumState, SearchParams,
 };
@@ -150,12 +151,19 @@ fn reference_minimum(disks: &HertzDisks) -> MinimumState {
     characterise(disks, &config.coords)
 }
 
-fn bench_energy_gradient(c: &mut Criterion, cases: &[Case]) {
-    let mut group = c.benchmark_group("energy_gradient");
+/// A group measured for 3 s after 0.7 s of warm-up, 30 samples: what the single evaluations of
+/// this benchmark need.
+fn short_group<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {
+    let mut group = c.benchmark_group(name);
     group
         .warm_up_time(Duration::from_millis(700))
         .measurement_time(Duration::from_secs(3))
         .sample_size(30);
+    group
+}
+
+fn bench_energy_gradient(c: &mut Criterion, cases: &[Case]) {
+    let mut group = short_group(c, "energy_gradient");
     for case in cases {
         let mut grad = vec![0.0; case.disks.dim()];
         group.bench_with_input(BenchmarkId::new("library", case.n), case, |b, case| {
@@ -169,11 +177,7 @@ fn bench_energy_gradient(c: &mut Criterion, cases: &[Case]) {
 }
 
 fn bench_hessian(c: &mut Criterion, case19: &Case) {
-    let mut group = c.benchmark_group("hessian");
-    group
-        .warm_up_time(Duration::from_millis(700))
-        .measurement_time(Duration::from_secs(3))
-        .sample_size(30);
+    let mut group = short_group(c, "hessian");
     group.bench_function(BenchmarkId::new("library", case19.n), |b| {
         b.iter(|| black_box(case19.disks.hessian(black_box(&case19.x))))
     });
@@ -184,11 +188,7 @@ fn bench_hessian(c: &mut Criterion, case19: &Case) {
 /// count of its eigenvalues below a threshold by inertia (what the hand-off test asks first).
 fn bench_eigen(c: &mut Criterion, case19: &Case) {
     let h = case19.disks.hessian(&case19.x);
-    let mut group = c.benchmark_group("eigen");
-    group
-        .warm_up_time(Duration::from_millis(700))
-        .measurement_time(Duration::from_secs(3))
-        .sample_size(30);
+    let mut group = short_group(c, "eigen");
     group.bench_function(BenchmarkId::new("spectrum", case19.n), |b| {
         b.iter(|| black_box(spectrum(black_box(h.clone()))))
     });

@@ -14,6 +14,7 @@
 //! refinement from there reaches).
 
 #[path = "../benches/common/mod.rs"]
+#[allow(dead_code)] // (uses the minima, not the reference descent)
 mod common;
 
 use hydra_batch::explore::{

@@ -12,7 +12,6 @@ use hydra_batch::numerics::minimize::{newton, NewtonTarget};
 
 /// The benchmark's minima: the reference minimum, then jammed minima from random starts
 /// (seeds 1, 2, ... in order, so the same `count` always gives the same minima).
-#[allow(dead_code)] // (the descent check includes this module and explores nothing)
 pub fn minima(disks: &HertzDisks, count: usize) -> Vec<MinimumState> {
     let text = std::fs::read_to_string("tests/data/start-minimum.json").expect("reference minimum");
     let v: serde_json::Value = serde_json::from_str(&text).expect("json");
@@ -35,26 +34,20 @@ pub fn minima(disks: &HertzDisks, count: usize) -> Vec<MinimumState> {
 /// smallest push of 1e-5, 1e-4, 1e-3, 1e-2 that goes downhill (Hertz contacts that barely touch
 /// make the saddle's quadratic region tiny), so the flow follows the steepest-descent path out
 /// of the saddle.
-#[allow(dead_code)] // (the tuning example includes this module and does not descend)
 pub fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign: f64) -> MinimumState {
     let e = disks.energy(saddle);
+    let at = |push: f64| -> Vec<f64> {
+        saddle
+            .iter()
+            .zip(mode)
+            .map(|(x, v)| x + sign * push * v)
+            .collect()
+    };
     let x0 = [1e-5, 1e-4, 1e-3, 1e-2]
-        .iter()
-        .map(|push| {
-            saddle
-                .iter()
-                .zip(mode)
-                .map(|(x, v)| x + sign * push * v)
-                .collect::<Vec<f64>>()
-        })
+        .map(at)
+        .into_iter()
         .find(|x| disks.energy(x) < e)
-        .unwrap_or_else(|| {
-            saddle
-                .iter()
-                .zip(mode)
-                .map(|(x, v)| x + sign * 1e-2 * v)
-                .collect()
-        });
+        .unwrap_or_else(|| at(1e-2));
     let flow = gradient_flow(disks, &x0, 1e-12, 1e-12, 1e-10, 50_000_000);
     let polished = newton(disks, &flow.x, NewtonTarget::Minimum, 1e-15, 60);
     let moved = Identity::max_displacement2(&polished.x, &flow.x).sqrt();

@@ -261,11 +261,7 @@ pub fn run_string(
             cost.2 += 1;
             // The index first, by inertia (most tests end there), then the mode's overlap.
             let hessian = disks.hessian(x);
-            // (Where the tridiagonal form is not finite, the decomposition with its shifted
-            // retries decides.)
-            let index = count_below(&hessian, -h.negative_tol)
-                .unwrap_or_else(|| count_negative(&spectrum(hessian.clone()).values, h.negative_tol));
-            if index != 1 {
+            if count_below(&hessian, -h.negative_tol) != Some(1) {
                 failed();
                 return false;
             }

@@ -65,7 +65,9 @@ pub fn spectrum(h: DMatrix<f64>) -> Spectrum {
 /// q_(i-1)`; a pivot below `pivmin = MIN_POSITIVE max(1, max e_i^2)` in magnitude is replaced by
 /// `-pivmin` (as LAPACK's `dstebz`), so an eigenvalue exactly at `x` counts as below it. A fifth
 /// of a full decomposition's cost for the 19-disk Hessian: the hand-off test rejects most points
-/// on their index alone. None for a non-finite matrix or `x`, or a non-finite tridiagonal form.
+/// on their index alone. Where the tridiagonal form is not finite, the eigenvalues of [`decompose`]
+/// (with its shifted retries) are counted. None for a non-finite matrix or `x`, or where no
+/// decomposition is finite.
 pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     if !h.iter().all(|v| v.is_finite()) || !x.is_finite() {
         return None;
@@ -75,7 +77,13 @@ pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     }
     let (d, e) = SymmetricTridiagonal::new(h.clone()).unpack_tridiagonal();
     if !d.iter().chain(e.iter()).all(|v| v.is_finite()) {
-        return None;
+        // nalgebra's Householder step can fail on finite, mostly-zero matrices (see
+        // [`decompose`]); the decomposition with its shifted retries decides.
+        let values = eigenvalues(h.clone());
+        return values
+            .iter()
+            .all(|v| v.is_finite())
+            .then(|| values.iter().filter(|&&v| v < x).count());
     }
     let largest_e2 = e.iter().fold(1.0_f64, |m, v| m.max(v * v));
     let pivmin = f64::MIN_POSITIVE * largest_e2;

@@ -196,6 +196,8 @@ pub fn newton<L: Landscape + ?Sized>(
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
     let mut trial = vec![0.0; n];
     let mut g_trial = vec![0.0; n];
+    // The first (full, uncut by halving) trial of an iteration: point, gradient, energy.
+    let (mut x_full, mut g_full, mut e_full) = (vec![0.0; n], vec![0.0; n], f64::NAN);
     // The point of lowest max force seen: (x, energy, max force).
     let mut best = (x.clone(), energy, max_force);
     // Full steps taken in a row that did not lower |g|.
@@ -228,13 +230,17 @@ pub fn newton<L: Landscape + ?Sized>(
         }
         let mut improved = false;
         let gnorm = dot(&g, &g);
-        let full = step.clone();
-        for _ in 0..8 {
+        for halving in 0..8 {
             for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
                 *t = xa + sa;
             }
             let e = l.energy_gradient(&trial, &mut g_trial);
             force_evals += 1;
+            if halving == 0 {
+                x_full.copy_from_slice(&trial);
+                g_full.copy_from_slice(&g_trial);
+                e_full = e;
+            }
             let m = max_abs(&g_trial);
             if e.is_finite() && m.is_finite() && dot(&g_trial, &g_trial) < gnorm {
                 std::mem::swap(&mut x, &mut trial);
@@ -255,18 +261,13 @@ pub fn newton<L: Landscape + ?Sized>(
             // |g|, the pair of steps lowers it by orders of magnitude. Take the full step and
             // keep the best point seen.
             uphill += 1;
-            for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&full) {
-                *t = xa + sa;
-            }
-            let e = l.energy_gradient(&trial, &mut g_trial);
-            force_evals += 1;
-            let m = max_abs(&g_trial);
-            if !(e.is_finite() && m.is_finite()) {
+            let m = max_abs(&g_full);
+            if !(e_full.is_finite() && m.is_finite()) {
                 break;
             }
-            std::mem::swap(&mut x, &mut trial);
-            std::mem::swap(&mut g, &mut g_trial);
-            energy = e;
+            std::mem::swap(&mut x, &mut x_full);
+            std::mem::swap(&mut g, &mut g_full);
+            energy = e_full;
             max_force = m;
         } else {
             break;
