@@ -8,8 +8,8 @@
 //!     cargo run --release --example tune
 //! ```
 //! `HYDRA_TUNE_MINIMA` (3) and `HYDRA_TUNE_STRINGS` (32) set the sample; `HYDRA_TUNE_SEED` (1) the
-//! run seed of the strings; `HYDRA_TUNE_LIST=1` prints every string's outcome and iterations;
-//! `HYDRA_TUNE_TRACE=m:k` follows string k of minimum m every 20 iterations (energy, max force,
+//! run seed of the strings; `HYDRA_TUNE_LIST=1` prints every string's outcome, iterations and
+//! saddle energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k` follows string k of minimum m every 20 iterations (energy, max force,
 //! the lowest eigenvalues, the overlap of the lowest mode with the tangent, and what a P-RFO
 //! refinement from there reaches).
 
@@ -89,10 +89,13 @@ fn main() {
         for a in &attempts {
             if std::env::var("HYDRA_TUNE_LIST").is_ok() {
                 println!(
-                    "string {m}:{} {} {} iterations",
+                    "string {m}:{} {} {} iterations, saddle energy {}",
                     a.string,
                     a.outcome.as_str(),
-                    a.iterations
+                    a.iterations,
+                    a.saddle
+                        .as_ref()
+                        .map_or("-".to_string(), |s| format!("{:.12e}", s.energy))
                 );
             }
             let e = outcomes.entry(a.outcome.as_str()).or_default();

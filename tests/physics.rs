@@ -1027,17 +1027,37 @@ fn nan_state_is_not_converged() {
 // ---------------------------------------------------------------------------------------------
 
 /// The power-iteration estimate of lambda_max that bounds fast mode's climbing step: at jammed
-/// minima from random starts it is within 5% below the largest eigenvalue of the full
+/// minima from random starts (only those are explored) it is within 5% below the largest eigenvalue of the full
 /// decomposition, never above it (beyond rounding), so `1.6 / estimate` stays below the Euler
 /// limit `2 / lambda_max`.
 #[test]
 fn largest_eigenvalue_estimate_at_minima() {
     use hydra_batch::explore::{find_minimum, random_configuration, Method, MinimizeParams};
     use hydra_batch::numerics::linalg::{eigenvalues, largest_eigenvalue};
-    for d in [HertzDisks::paper(), HertzDisks::paper_like(64)] {
+    let mut checked = 0;
+    // 64 disks at the paper's packing fraction are floppy at every seed tried: also 64 at 0.84
+    // (the scaling benchmark's fraction; its box side follows from the disks' area).
+    let dense = {
+        let p = HertzDisks::paper_like(64);
+        let area: f64 = p.radii().iter().map(|r| std::f64::consts::PI * r * r).sum();
+        HertzDisks::new(
+            p.radii().to_vec(),
+            (area / 0.84).sqrt(),
+            (area / 0.84).sqrt(),
+            1.0,
+        )
+        .unwrap()
+    };
+    for d in [HertzDisks::paper(), HertzDisks::paper_like(64), dense] {
         let mp = MinimizeParams::for_method(Method::Fast);
         for seed in 0..12 {
             let m = find_minimum(&d, &random_configuration(&d, seed), &mp);
+            let label = analyse(&d, &m.x).label;
+            if label != Label::Jammed {
+                // Not explored, so no string climbs from it.
+                continue;
+            }
+            checked += 1;
             let h = d.hessian(&m.x);
             let exact = *eigenvalues(h.clone()).last().expect("eigenvalues");
             let estimate = largest_eigenvalue(&h, 50);
@@ -1048,6 +1068,7 @@ fn largest_eigenvalue_estimate_at_minima() {
             );
         }
     }
+    assert!(checked >= 8, "only {checked} of 36 random minima are jammed");
     // A matrix with a known spectrum: diag(1, 2, 3) rotated.
     let q = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
     let a = q
@@ -1082,4 +1103,25 @@ fn newton_polish_gets_through_a_wall_contact_that_opens_and_closes() {
     assert!(moved < 1e-3, "moved {moved:e}");
     assert_eq!(analyse(&d, &m.x).label, Label::Jammed);
     assert!(m.energy < d.energy(&x));
+}
+
+/// Two free disks that overlap by 1e-3 in the middle of the box: their minima are every
+/// configuration where they just touch or are apart. The pair force `kappa delta^(5/4)` makes
+/// Newton's step land at `delta / 5` (the force falls by 5^(-5/4) = 0.134 per iteration: 13
+/// Hessians to a max force below 1e-15); with the try five quarters along each full step, the
+/// first step lands on the closing contact (1 Hessian). The same holds for P-RFO at a saddle
+/// where a contact closes (the reference saddles: tests/reference.rs).
+#[test]
+fn newton_lands_on_a_contact_that_closes_at_the_minimum() {
+    let d = HertzDisks::new(vec![0.1, 0.1], 1.0, 1.0, 1.0).unwrap();
+    let x = vec![0.4, 0.5, 0.4 + 0.2 - 1e-3, 0.5];
+    let mut g = vec![0.0; 4];
+    d.energy_gradient(&x, &mut g);
+    assert!(max_abs(&g) > 1e-4, "a contact to open: {:e}", max_abs(&g));
+    let m = newton(&d, &x, NewtonTarget::Minimum, 1e-15, 60);
+    assert!(m.max_force < 1e-15, "max force {:e}", m.max_force);
+    assert!(m.hessian_evals <= 2, "{} Hessians", m.hessian_evals);
+    // It stops where the disks just touch, not apart: the overlap left is tiny.
+    let gap = (m.x[2] - m.x[0]).hypot(m.x[3] - m.x[1]) - 0.2;
+    assert!(gap.abs() < 1e-6, "gap {gap:e}");
 }

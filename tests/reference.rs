@@ -227,6 +227,7 @@ fn reference_saddles_refine_to_index_1() {
     let r = data("reference-32-strings.json");
     let disks = HertzDisks::paper();
     let tol = SearchParams::paper().negative_tol;
+    let mut hessians = 0;
     for s in r["saddles"].as_array().unwrap() {
         let id = s["saddle"].as_u64().unwrap();
         let x = vecf(&s["coords"]);
@@ -242,6 +243,7 @@ fn reference_saddles_refine_to_index_1() {
             .cloned()
             .collect();
         let m = refine_saddle(&disks, &x, &follow, &RefineParams::default());
+        hessians += m.hessian_evals;
         let ev = eigenvalues(disks.hessian(&m.x));
         eprintln!(
             "reference saddle {id}: E {e_ref:.6e} -> {:.6e} ({:+.1e}), max force {:.0e} -> {:.0e}, lowest {:.3e} -> {:.3e}",
@@ -273,6 +275,10 @@ fn reference_saddles_refine_to_index_1() {
             m.energy
         );
     }
+    // Saddles 1 and 4 each have a contact that closes at the saddle: P-RFO without the try a
+    // quarter step further (numerics::minimize) converges there linearly, at 5^(-5/4) per
+    // Hessian, and needs 10 and 34 of the 81 Hessians in all; with it 4 and 9 of 50.
+    assert!(hessians <= 55, "{hessians} Hessians for the 7 reference saddles");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -174,11 +174,23 @@ const NONMONOTONE_FORCE: std::ops::Range<f64> = 1e-13..1e-8;
 /// Such full steps in a row, at most.
 const NONMONOTONE_STEPS: u32 = 3;
 
+/// After a full Newton-type step that lowers `|g|` ([`newton`], and P-RFO's
+/// [`super::saddle::refine_saddle`]), the point a quarter of the step further on is tried too,
+/// and kept if its `|g|` is lower still. A contact that closes at the stationary point (a
+/// rattler's last contact, a pair that just touches at a saddle) pushes with `kappa
+/// delta^(5/4)`, on which Newton's step from overlap `delta` lands at `delta / 5`: the
+/// iteration converges linearly, the force falling by `5^(-5/4) = 0.134` per Hessian, which is
+/// the ratio P-RFO traces show. Five quarters of the step land on `delta = 0`. The try costs a
+/// force evaluation (0.3 us for 19 disks), a Hessian and its eigendecomposition about 100 us.
+pub(crate) const CLOSING_CONTACT_STRETCH: f64 = 0.25;
+
 /// Newton iteration with the analytic Hessian: `dx = -sum_k (v_k . g) / lambda_k v_k` over the
 /// modes with `|lambda_k| > 1e-12 max |lambda|` (the pseudo-inverse; free rattlers have exact
 /// zero modes). A step is cut to at most 0.01 per coordinate and halved until it lowers
 /// `|g|`; at max forces from 1e-13 to 1e-8, up to 3 uncut full steps in a row may raise it (a
-/// wall contact that opens and closes makes the iteration alternate). Stops when the max force
+/// wall contact that opens and closes makes the iteration alternate), and a full step that
+/// lowers it is followed by a try a quarter step further ([`CLOSING_CONTACT_STRETCH`]). Stops
+/// when the max force
 /// is below `ftol`, at `max_iter`, or when `|g|` stops decreasing; returns the point of lowest
 /// max force seen (steps are accepted on `|g|`, the 2-norm, so that can be an earlier point).
 pub fn newton<L: Landscape + ?Sized>(
@@ -248,6 +260,20 @@ pub fn newton<L: Landscape + ?Sized>(
                 energy = e;
                 max_force = m;
                 improved = true;
+                if halving == 0 && !capped {
+                    for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
+                        *t = xa + CLOSING_CONTACT_STRETCH * sa;
+                    }
+                    let e = l.energy_gradient(&trial, &mut g_trial);
+                    force_evals += 1;
+                    let m = max_abs(&g_trial);
+                    if e.is_finite() && m.is_finite() && dot(&g_trial, &g_trial) < dot(&g, &g) {
+                        std::mem::swap(&mut x, &mut trial);
+                        std::mem::swap(&mut g, &mut g_trial);
+                        energy = e;
+                        max_force = m;
+                    }
+                }
                 break;
             }
             step.iter_mut().for_each(|a| *a *= 0.5);
