@@ -9,9 +9,10 @@
 //! ```
 //! `HYDRA_TUNE_MINIMA` (3) and `HYDRA_TUNE_STRINGS` (32) set the sample; `HYDRA_TUNE_SEED` (1) the
 //! run seed of the strings; `HYDRA_TUNE_LIST=1` prints every string's outcome, iterations and
-//! saddle energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k` follows string k of minimum m every 20 iterations (energy, max force,
-//! the lowest eigenvalues, the overlap of the lowest mode with the tangent, and what a P-RFO
-//! refinement from there reaches).
+//! saddle energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k`
+//! follows string k of minimum m every 20 iterations (energy, max force, the lowest eigenvalues,
+//! the overlap of the lowest mode with the tangent, and what a P-RFO refinement from there
+//! reaches).
 
 #[path = "../benches/common/mod.rs"]
 #[allow(dead_code)] // (uses the minima, not the reference descent)

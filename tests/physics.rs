@@ -1034,26 +1034,20 @@ fn nan_state_is_not_converged() {
 fn largest_eigenvalue_estimate_at_minima() {
     use hydra_batch::explore::{find_minimum, random_configuration, Method, MinimizeParams};
     use hydra_batch::numerics::linalg::{eigenvalues, largest_eigenvalue};
-    let mut checked = 0;
-    // 64 disks at the paper's packing fraction are floppy at every seed tried: also 64 at 0.84
-    // (the scaling benchmark's fraction; its box side follows from the disks' area).
+    // 64 disks at the paper's packing fraction were floppy at every seed tried: 64 at 0.84 (the
+    // scaling benchmark's fraction; the box side follows from the disks' area).
     let dense = {
         let p = HertzDisks::paper_like(64);
         let area: f64 = p.radii().iter().map(|r| std::f64::consts::PI * r * r).sum();
-        HertzDisks::new(
-            p.radii().to_vec(),
-            (area / 0.84).sqrt(),
-            (area / 0.84).sqrt(),
-            1.0,
-        )
-        .unwrap()
+        let side = (area / 0.84).sqrt();
+        HertzDisks::new(p.radii().to_vec(), side, side, 1.0).unwrap()
     };
-    for d in [HertzDisks::paper(), HertzDisks::paper_like(64), dense] {
+    for d in [HertzDisks::paper(), dense] {
         let mp = MinimizeParams::for_method(Method::Fast);
+        let mut checked = 0;
         for seed in 0..12 {
             let m = find_minimum(&d, &random_configuration(&d, seed), &mp);
-            let label = analyse(&d, &m.x).label;
-            if label != Label::Jammed {
+            if analyse(&d, &m.x).label != Label::Jammed {
                 // Not explored, so no string climbs from it.
                 continue;
             }
@@ -1067,8 +1061,12 @@ fn largest_eigenvalue_estimate_at_minima() {
                 d.n()
             );
         }
+        assert!(
+            checked >= 3,
+            "n {}: only {checked} of 12 random minima are jammed",
+            d.n()
+        );
     }
-    assert!(checked >= 8, "only {checked} of 36 random minima are jammed");
     // A matrix with a known spectrum: diag(1, 2, 3) rotated.
     let q = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
     let a = q

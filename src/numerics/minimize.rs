@@ -177,22 +177,62 @@ const NONMONOTONE_STEPS: u32 = 3;
 /// After a full Newton-type step that lowers `|g|` ([`newton`], and P-RFO's
 /// [`super::saddle::refine_saddle`]), the point a quarter of the step further on is tried too,
 /// and kept if its `|g|` is lower still. A contact that closes at the stationary point (a
-/// rattler's last contact, a pair that just touches at a saddle) pushes with `kappa
-/// delta^(5/4)`, on which Newton's step from overlap `delta` lands at `delta / 5`: the
+/// rattler's last contact, a pair that just touches at a saddle) pushes with
+/// `kappa delta^(5/4)`, on which Newton's step from overlap `delta` lands at `delta / 5`: the
 /// iteration converges linearly, the force falling by `5^(-5/4) = 0.134` per Hessian, which is
-/// the ratio P-RFO traces show. Five quarters of the step land on `delta = 0`. The try costs a
-/// force evaluation (0.3 us for 19 disks), a Hessian and its eigendecomposition about 100 us.
-pub(crate) const CLOSING_CONTACT_STRETCH: f64 = 0.25;
+/// the ratio P-RFO traces show. Five quarters of the step land on `delta = 0` for that contact
+/// alone under a plain Newton step; coupled to other contacts, or under P-RFO's shifts, nearly.
+/// The try costs a force evaluation (0.3 us for 19 disks) against a Hessian and its
+/// eigendecomposition (about 100 us).
+const CLOSING_CONTACT_STRETCH: f64 = 0.25;
+
+/// The try of [`CLOSING_CONTACT_STRETCH`] after the full step `step` that led to `x` (gradient
+/// `g`, energy `energy`, max force `max_force`), made only while that max force is at least
+/// `ftol` (a converged point stays) and the stretched step, `1.25` times `max |step|`, stays
+/// within `limit`. `trial` and `g_trial` are scratch. True if the stretched point was kept
+/// (lower `|g|`, finite); `force_evals` counts the evaluation.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn try_closing_contact<L: Landscape + ?Sized>(
+    l: &L,
+    step: &[f64],
+    limit: f64,
+    ftol: f64,
+    x: &mut Vec<f64>,
+    g: &mut Vec<f64>,
+    energy: &mut f64,
+    max_force: &mut f64,
+    trial: &mut Vec<f64>,
+    g_trial: &mut Vec<f64>,
+    force_evals: &mut u64,
+) -> bool {
+    if *max_force < ftol || (1.0 + CLOSING_CONTACT_STRETCH) * max_abs(step) > limit {
+        return false;
+    }
+    for ((t, xa), sa) in trial.iter_mut().zip(x.iter()).zip(step) {
+        *t = xa + CLOSING_CONTACT_STRETCH * sa;
+    }
+    let e = l.energy_gradient(trial, g_trial);
+    *force_evals += 1;
+    let m = max_abs(g_trial);
+    if !(e.is_finite() && m.is_finite() && dot(g_trial, g_trial) < dot(g, g)) {
+        return false;
+    }
+    std::mem::swap(x, trial);
+    std::mem::swap(g, g_trial);
+    *energy = e;
+    *max_force = m;
+    true
+}
 
 /// Newton iteration with the analytic Hessian: `dx = -sum_k (v_k . g) / lambda_k v_k` over the
 /// modes with `|lambda_k| > 1e-12 max |lambda|` (the pseudo-inverse; free rattlers have exact
 /// zero modes). A step is cut to at most 0.01 per coordinate and halved until it lowers
 /// `|g|`; at max forces from 1e-13 to 1e-8, up to 3 uncut full steps in a row may raise it (a
 /// wall contact that opens and closes makes the iteration alternate), and a full step that
-/// lowers it is followed by a try a quarter step further ([`CLOSING_CONTACT_STRETCH`]). Stops
-/// when the max force
-/// is below `ftol`, at `max_iter`, or when `|g|` stops decreasing; returns the point of lowest
-/// max force seen (steps are accepted on `|g|`, the 2-norm, so that can be an earlier point).
+/// lowers it is followed by a try a quarter step further ([`try_closing_contact`]). Stops when
+/// the max force is below `ftol`, at `max_iter`, or when `|g|` stops decreasing; returns the
+/// point of lowest max force seen (steps are accepted on `|g|`, the 2-norm, so that can be an
+/// earlier point).
 pub fn newton<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -261,18 +301,22 @@ pub fn newton<L: Landscape + ?Sized>(
                 max_force = m;
                 improved = true;
                 if halving == 0 && !capped {
-                    for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
-                        *t = xa + CLOSING_CONTACT_STRETCH * sa;
+                    if max_force < best.2 {
+                        best = (x.clone(), energy, max_force);
                     }
-                    let e = l.energy_gradient(&trial, &mut g_trial);
-                    force_evals += 1;
-                    let m = max_abs(&g_trial);
-                    if e.is_finite() && m.is_finite() && dot(&g_trial, &g_trial) < dot(&g, &g) {
-                        std::mem::swap(&mut x, &mut trial);
-                        std::mem::swap(&mut g, &mut g_trial);
-                        energy = e;
-                        max_force = m;
-                    }
+                    try_closing_contact(
+                        l,
+                        &step,
+                        NEWTON_MAX_STEP,
+                        ftol,
+                        &mut x,
+                        &mut g,
+                        &mut energy,
+                        &mut max_force,
+                        &mut trial,
+                        &mut g_trial,
+                        &mut force_evals,
+                    );
                 }
                 break;
             }

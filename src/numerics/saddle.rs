@@ -2,7 +2,7 @@
 //! following) and the count of negative Hessian modes.
 
 use super::linalg::{norm, spectrum};
-use super::minimize::{Minimized, CLOSING_CONTACT_STRETCH};
+use super::minimize::{try_closing_contact, Minimized};
 use crate::model::{max_abs, Landscape};
 
 /// Parameters of the saddle refinement.
@@ -71,10 +71,11 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// any. Modes with
 /// `|lambda| <= 1e-12 max |lambda|` (free rattlers) and negative modes above
 /// `-soft_factor max |g|` (residual rattler contacts) are left alone. Near an index-1 saddle the
-/// step is Newton's, so convergence is quadratic. A trust region on the largest coordinate change
-/// (at most `max_step`) shrinks until a step lowers the max force, so every accepted point is
-/// better than the last; a full step is followed by a try a quarter step further
-/// ([`CLOSING_CONTACT_STRETCH`]: a contact closing at the saddle makes Newton linear).
+/// step is Newton's, so convergence is quadratic, but for a contact that closes at the saddle
+/// (linear: a full step within the trust radius is followed by a try a quarter step further,
+/// [`try_closing_contact`]). A trust region on the largest coordinate change (at most
+/// `max_step`) shrinks until a step lowers `|g|` (the 2-norm), so every accepted point is better
+/// than the last.
 pub fn refine_saddle<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -181,18 +182,20 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
                 energy = e;
                 max_force = m;
                 if length == full {
-                    for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
-                        *t = xa + CLOSING_CONTACT_STRETCH * sa;
-                    }
-                    let e = l.energy_gradient(&trial, &mut g_trial);
-                    force_evals += 1;
-                    let m = max_abs(&g_trial);
-                    if e.is_finite() && m.is_finite() && norm(&g_trial) < norm(&g) {
-                        std::mem::swap(&mut x, &mut trial);
-                        std::mem::swap(&mut g, &mut g_trial);
-                        energy = e;
-                        max_force = m;
-                    }
+                    let kept = try_closing_contact(
+                        l,
+                        &step,
+                        trust,
+                        p.ftol,
+                        &mut x,
+                        &mut g,
+                        &mut energy,
+                        &mut max_force,
+                        &mut trial,
+                        &mut g_trial,
+                        &mut force_evals,
+                    );
+                    tracing::debug!(iterations, kept, max_force, "p-rfo quarter-step try");
                 }
                 if length == trust {
                     trust = (2.0 * trust).min(p.max_step);
