@@ -186,41 +186,100 @@ const NONMONOTONE_STEPS: u32 = 3;
 /// eigendecomposition (about 100 us).
 const CLOSING_CONTACT_STRETCH: f64 = 0.25;
 
-/// The try of [`CLOSING_CONTACT_STRETCH`] after the full step `step` that led to `x` (gradient
-/// `g`, energy `energy`, max force `max_force`), made only while that max force is at least
-/// `ftol` (a converged point stays) and the stretched step, `1.25` times `max |step|`, stays
-/// within `limit`. `trial` and `g_trial` are scratch. True if the stretched point was kept
-/// (lower `|g|`, finite); `force_evals` counts the evaluation.
-#[allow(clippy::too_many_arguments)]
+/// A point with its gradient, energy and max force: the current point and the trial points of
+/// the Newton-type iterations ([`newton`], [`super::saddle::refine_saddle`]), so that accepting a
+/// trial is one swap.
+#[derive(Clone)]
+pub(crate) struct Evaluated {
+    pub x: Vec<f64>,
+    pub g: Vec<f64>,
+    pub energy: f64,
+    pub max_force: f64,
+}
+
+impl Evaluated {
+    /// `x`, evaluated.
+    pub fn at<L: Landscape + ?Sized>(l: &L, x: Vec<f64>) -> Self {
+        let mut p = Self::scratch(x.len());
+        p.x = x;
+        p.evaluate(l);
+        p
+    }
+
+    /// Scratch for `n` coordinates, not evaluated.
+    pub fn scratch(n: usize) -> Self {
+        Self {
+            x: vec![0.0; n],
+            g: vec![0.0; n],
+            energy: f64::NAN,
+            max_force: f64::NAN,
+        }
+    }
+
+    /// Moves to `from + t step` (the buffers reused) and evaluates there.
+    pub fn step_from<L: Landscape + ?Sized>(&mut self, l: &L, from: &[f64], step: &[f64], t: f64) {
+        for ((a, xa), sa) in self.x.iter_mut().zip(from).zip(step) {
+            *a = xa + sa * t;
+        }
+        self.evaluate(l);
+    }
+
+    fn evaluate<L: Landscape + ?Sized>(&mut self, l: &L) {
+        self.energy = l.energy_gradient(&self.x, &mut self.g);
+        self.max_force = max_abs(&self.g);
+    }
+
+    /// Energy and max force finite.
+    pub fn finite(&self) -> bool {
+        self.energy.is_finite() && self.max_force.is_finite()
+    }
+
+    /// `|g|^2`.
+    pub fn g2(&self) -> f64 {
+        dot(&self.g, &self.g)
+    }
+
+    pub fn into_minimized(
+        self,
+        iterations: u64,
+        force_evals: u64,
+        hessian_evals: u64,
+        ftol: f64,
+    ) -> Minimized {
+        Minimized {
+            converged: self.max_force < ftol && self.energy.is_finite(),
+            x: self.x,
+            energy: self.energy,
+            max_force: self.max_force,
+            iterations,
+            force_evals,
+            hessian_evals,
+        }
+    }
+}
+
+/// The try of [`CLOSING_CONTACT_STRETCH`] after the full step `step` that led to `cur`, made
+/// only while its max force is at least `ftol` (a converged point stays) and the stretched step,
+/// `1.25` times `max |step|`, stays within `limit`; `trial` is scratch. True if the stretched
+/// point was kept (finite, lower `|g|`); `force_evals` counts the evaluation.
 pub(crate) fn try_closing_contact<L: Landscape + ?Sized>(
     l: &L,
     step: &[f64],
     limit: f64,
     ftol: f64,
-    x: &mut Vec<f64>,
-    g: &mut Vec<f64>,
-    energy: &mut f64,
-    max_force: &mut f64,
-    trial: &mut Vec<f64>,
-    g_trial: &mut Vec<f64>,
+    cur: &mut Evaluated,
+    trial: &mut Evaluated,
     force_evals: &mut u64,
 ) -> bool {
-    if *max_force < ftol || (1.0 + CLOSING_CONTACT_STRETCH) * max_abs(step) > limit {
+    if cur.max_force < ftol || (1.0 + CLOSING_CONTACT_STRETCH) * max_abs(step) > limit {
         return false;
     }
-    for ((t, xa), sa) in trial.iter_mut().zip(x.iter()).zip(step) {
-        *t = xa + CLOSING_CONTACT_STRETCH * sa;
-    }
-    let e = l.energy_gradient(trial, g_trial);
+    trial.step_from(l, &cur.x, step, CLOSING_CONTACT_STRETCH);
     *force_evals += 1;
-    let m = max_abs(g_trial);
-    if !(e.is_finite() && m.is_finite() && dot(g_trial, g_trial) < dot(g, g)) {
+    if !(trial.finite() && trial.g2() < cur.g2()) {
         return false;
     }
-    std::mem::swap(x, trial);
-    std::mem::swap(g, g_trial);
-    *energy = e;
-    *max_force = m;
+    std::mem::swap(cur, trial);
     true
 }
 
@@ -241,22 +300,18 @@ pub fn newton<L: Landscape + ?Sized>(
     max_iter: u64,
 ) -> Minimized {
     let n = x0.len();
-    let mut x = x0.to_vec();
-    let mut g = vec![0.0; n];
-    let mut energy = l.energy_gradient(&x, &mut g);
-    let mut max_force = max_abs(&g);
+    let mut cur = Evaluated::at(l, x0.to_vec());
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
-    let mut trial = vec![0.0; n];
-    let mut g_trial = vec![0.0; n];
-    // The first (full, uncut by halving) trial of an iteration: point, gradient, energy.
-    let (mut x_full, mut g_full, mut e_full) = (vec![0.0; n], vec![0.0; n], f64::NAN);
+    let mut trial = Evaluated::scratch(n);
+    // The first (full, uncut by halving) trial of an iteration.
+    let mut full = Evaluated::scratch(n);
     // The point of lowest max force seen: (x, energy, max force).
-    let mut best = (x.clone(), energy, max_force);
+    let mut best = (cur.x.clone(), cur.energy, cur.max_force);
     // Full steps taken in a row that did not lower |g|.
     let mut uphill = 0;
-    while max_force >= ftol && iterations < max_iter && max_force.is_finite() {
+    while cur.max_force >= ftol && iterations < max_iter && cur.max_force.is_finite() {
         iterations += 1;
-        let s = spectrum(l.hessian(&x));
+        let s = spectrum(l.hessian(&cur.x));
         hessian_evals += 1;
         let scale = s.values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         let cut = 1e-12 * scale;
@@ -266,7 +321,7 @@ pub fn newton<L: Landscape + ?Sized>(
                 continue;
             }
             let col = s.vectors.column(k);
-            let gk: f64 = col.iter().zip(&g).map(|(a, b)| a * b).sum();
+            let gk: f64 = col.iter().zip(&cur.g).map(|(a, b)| a * b).sum();
             let denom = match target {
                 NewtonTarget::Minimum => lambda.abs(),
                 NewtonTarget::Stationary => lambda,
@@ -281,42 +336,22 @@ pub fn newton<L: Landscape + ?Sized>(
             step.iter_mut().for_each(|a| *a *= NEWTON_MAX_STEP / biggest);
         }
         let mut improved = false;
-        let gnorm = dot(&g, &g);
+        let gnorm = cur.g2();
         for halving in 0..8 {
-            for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
-                *t = xa + sa;
-            }
-            let e = l.energy_gradient(&trial, &mut g_trial);
+            trial.step_from(l, &cur.x, &step, 1.0);
             force_evals += 1;
             if halving == 0 {
-                x_full.copy_from_slice(&trial);
-                g_full.copy_from_slice(&g_trial);
-                e_full = e;
+                full.clone_from(&trial);
             }
-            let m = max_abs(&g_trial);
-            if e.is_finite() && m.is_finite() && dot(&g_trial, &g_trial) < gnorm {
-                std::mem::swap(&mut x, &mut trial);
-                std::mem::swap(&mut g, &mut g_trial);
-                energy = e;
-                max_force = m;
+            if trial.finite() && trial.g2() < gnorm {
+                std::mem::swap(&mut cur, &mut trial);
                 improved = true;
                 if halving == 0 && !capped {
-                    if max_force < best.2 {
-                        best = (x.clone(), energy, max_force);
+                    if cur.max_force < best.2 {
+                        best = (cur.x.clone(), cur.energy, cur.max_force);
                     }
-                    try_closing_contact(
-                        l,
-                        &step,
-                        NEWTON_MAX_STEP,
-                        ftol,
-                        &mut x,
-                        &mut g,
-                        &mut energy,
-                        &mut max_force,
-                        &mut trial,
-                        &mut g_trial,
-                        &mut force_evals,
-                    );
+                    let limit = NEWTON_MAX_STEP;
+                    try_closing_contact(l, &step, limit, ftol, &mut cur, &mut trial, &mut force_evals);
                 }
                 break;
             }
@@ -324,40 +359,26 @@ pub fn newton<L: Landscape + ?Sized>(
         }
         if improved {
             uphill = 0;
-        } else if NONMONOTONE_FORCE.contains(&max_force) && !capped && uphill < NONMONOTONE_STEPS {
+        } else if NONMONOTONE_FORCE.contains(&cur.max_force) && !capped && uphill < NONMONOTONE_STEPS {
             // A disk just touching a wall (the wall's Hessian entry jumps between kappa and 0
             // as the contact opens and closes) makes the iteration alternate between a point
             // where that force is zero and one where the others are; every other step raises
             // |g|, the pair of steps lowers it by orders of magnitude. Take the full step and
             // keep the best point seen.
             uphill += 1;
-            let m = max_abs(&g_full);
-            if !(e_full.is_finite() && m.is_finite()) {
+            if !full.finite() {
                 break;
             }
-            std::mem::swap(&mut x, &mut x_full);
-            std::mem::swap(&mut g, &mut g_full);
-            energy = e_full;
-            max_force = m;
+            std::mem::swap(&mut cur, &mut full);
         } else {
             break;
         }
-        if max_force < best.2 {
-            best = (x.clone(), energy, max_force);
+        if cur.max_force < best.2 {
+            best = (cur.x.clone(), cur.energy, cur.max_force);
         }
     }
-    let (x, energy, max_force) = if best.2 < max_force {
-        best
-    } else {
-        (x, energy, max_force)
-    };
-    Minimized {
-        x,
-        energy,
-        max_force,
-        iterations,
-        force_evals,
-        hessian_evals,
-        converged: max_force < ftol && energy.is_finite(),
+    if best.2 < cur.max_force {
+        (cur.x, cur.energy, cur.max_force) = best;
     }
+    cur.into_minimized(iterations, force_evals, hessian_evals, ftol)
 }

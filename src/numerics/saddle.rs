@@ -2,7 +2,7 @@
 //! following) and the count of negative Hessian modes.
 
 use super::linalg::{norm, spectrum};
-use super::minimize::{try_closing_contact, Minimized};
+use super::minimize::{try_closing_contact, Evaluated, Minimized};
 use crate::model::{max_abs, Landscape};
 
 /// Parameters of the saddle refinement.
@@ -83,18 +83,15 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
     p: &RefineParams,
 ) -> Minimized {
     let n = x0.len();
-    let mut x = x0.to_vec();
-    let mut g = vec![0.0; n];
-    let mut energy = l.energy_gradient(&x, &mut g);
-    let mut max_force = max_abs(&g);
+    let mut cur = Evaluated::at(l, x0.to_vec());
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
     let mut followed = follow.to_vec();
     let mut trust = p.max_step;
-    let mut trial = vec![0.0; n];
-    let mut g_trial = vec![0.0; n];
-    'outer: while max_force >= p.ftol && iterations < p.max_iter && max_force.is_finite() {
+    let mut trial = Evaluated::scratch(n);
+    'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
         iterations += 1;
-        let s = spectrum(l.hessian(&x));
+        let max_force = cur.max_force;
+        let s = spectrum(l.hessian(&cur.x));
         hessian_evals += 1;
         let scale = s.values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         let zero = 1e-12 * scale;
@@ -124,7 +121,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
             .max_by(|&a, &b| overlap(a).total_cmp(&overlap(b)))
             .unwrap_or(0);
         let gk: Vec<f64> = (0..n)
-            .map(|k| s.vectors.column(k).iter().zip(&g).map(|(a, b)| a * b).sum())
+            .map(|k| s.vectors.column(k).iter().zip(&cur.g).map(|(a, b)| a * b).sum())
             .collect();
         let lf = s.values[f];
         let lambda_p = 0.5 * lf + (0.25 * lf * lf + gk[f] * gk[f]).sqrt();
@@ -157,45 +154,32 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
             break;
         }
         // Trust region on the largest coordinate change: shrink until the step lowers |g|.
-        let gnorm = norm(&g);
+        let gnorm = norm(&cur.g);
         loop {
             let length = full.min(trust);
-            for ((t, xa), sa) in trial.iter_mut().zip(&x).zip(&step) {
-                *t = xa + sa * (length / full);
-            }
-            let e = l.energy_gradient(&trial, &mut g_trial);
+            trial.step_from(l, &cur.x, &step, length / full);
             force_evals += 1;
-            let m = max_abs(&g_trial);
             tracing::debug!(
                 iterations,
-                max_force = m,
-                energy = e,
+                max_force = trial.max_force,
+                energy = trial.energy,
                 followed = f,
                 lambda_followed = lf,
                 lowest = s.values[0],
                 step = length,
                 "p-rfo step"
             );
-            if e.is_finite() && m.is_finite() && norm(&g_trial) < gnorm {
-                std::mem::swap(&mut x, &mut trial);
-                std::mem::swap(&mut g, &mut g_trial);
-                energy = e;
-                max_force = m;
+            if trial.finite() && norm(&trial.g) < gnorm {
+                std::mem::swap(&mut cur, &mut trial);
                 if length == full {
-                    let kept = try_closing_contact(
-                        l,
-                        &step,
-                        trust,
-                        p.ftol,
-                        &mut x,
-                        &mut g,
-                        &mut energy,
-                        &mut max_force,
-                        &mut trial,
-                        &mut g_trial,
-                        &mut force_evals,
+                    let kept =
+                        try_closing_contact(l, &step, trust, p.ftol, &mut cur, &mut trial, &mut force_evals);
+                    tracing::debug!(
+                        iterations,
+                        kept,
+                        max_force = cur.max_force,
+                        "p-rfo quarter-step try"
                     );
-                    tracing::debug!(iterations, kept, max_force, "p-rfo quarter-step try");
                 }
                 if length == trust {
                     trust = (2.0 * trust).min(p.max_step);
@@ -208,15 +192,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
             }
         }
     }
-    Minimized {
-        x,
-        energy,
-        max_force,
-        iterations,
-        force_evals,
-        hessian_evals,
-        converged: max_force < p.accept && energy.is_finite(),
-    }
+    cur.into_minimized(iterations, force_evals, hessian_evals, p.accept)
 }
 /// Number of eigenvalues below `-tol`.
 pub fn count_negative(values: &[f64], tol: f64) -> usize {
