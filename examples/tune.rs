@@ -8,11 +8,14 @@
 //!     cargo run --release --example tune
 //! ```
 //! `HYDRA_TUNE_MINIMA` (3) and `HYDRA_TUNE_STRINGS` (32) set the sample; `HYDRA_TUNE_SEED` (1) the
-//! run seed of the strings; `HYDRA_TUNE_LIST=1` prints every string's outcome, iterations and
-//! saddle energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k`
-//! follows string k of minimum m every 20 iterations (energy, max force, the lowest eigenvalues,
-//! the overlap of the lowest mode with the tangent, and what a P-RFO refinement from there
-//! reaches).
+//! run seed of the strings; `HYDRA_TUNE_STORE=path.db` takes the first minima that the run in
+//! that store explored instead, their ids seeding the strings: with the job's seed and strings per
+//! minimum these are the store's own strings (the same force evaluations as its
+//! `string_attempts`), a sample of the job's real minima to tune on. `HYDRA_TUNE_LIST=1` prints
+//! every string's outcome, iterations and saddle energy (to compare two parameter sets string by
+//! string); `HYDRA_TUNE_TRACE=m:k` follows string k of the m-th minimum every 20 iterations
+//! (energy, max force, the lowest eigenvalues, the overlap of the lowest mode with the tangent,
+//! and what a P-RFO refinement from there reaches).
 
 #[path = "../benches/common/mod.rs"]
 #[allow(dead_code)] // (uses the minima, not the reference descent)
@@ -68,11 +71,20 @@ fn main() {
     let n_minima = env("HYDRA_TUNE_MINIMA", 3);
     let strings = env("HYDRA_TUNE_STRINGS", 32) as u64;
     let run_seed = env("HYDRA_TUNE_SEED", 1) as u64;
-    let minima = common::minima(&disks, n_minima);
+    // The minima and the ids their strings' seeds derive from (their index here, or their id in
+    // the store).
+    let (ids, minima): (Vec<u64>, Vec<MinimumState>) = match std::env::var("HYDRA_TUNE_STORE") {
+        Ok(path) => store_minima(&disks, &path, n_minima).into_iter().unzip(),
+        Err(_) => common::minima(&disks, n_minima)
+            .into_iter()
+            .enumerate()
+            .map(|(m, s)| (m as u64, s))
+            .unzip(),
+    };
     if let Ok(k) = std::env::var("HYDRA_TUNE_TRACE") {
         let (m, k) = k.split_once(':').expect("m:k");
         let m: usize = m.parse().expect("minimum");
-        trace(&disks, &minima[m], &p, m as u64, k.parse().expect("string index"));
+        trace(&disks, &minima[m], &p, ids[m], k.parse().expect("string index"));
         return;
     }
     let id = Identity::default();
@@ -84,7 +96,7 @@ fn main() {
     for (m, start) in minima.iter().enumerate() {
         let attempts: Vec<StringAttempt> = (0..strings)
             .into_par_iter()
-            .map(|k| run_string(&disks, start, &p, k, string_seed(run_seed, m as u64, k)))
+            .map(|k| run_string(&disks, start, &p, k, string_seed(run_seed, ids[m], k)))
             .collect();
         let mut mine: Vec<(Vec<f64>, Vec<bool>)> = Vec::new();
         for a in &attempts {
@@ -166,7 +178,31 @@ fn main() {
     }
 }
 
-/// `HYDRA_TUNE_TRACE=m:k`: the climb of string k from minimum m.
+/// `HYDRA_TUNE_STORE=path.db`: the first `count` minima that the store's run explored (by id),
+/// with their ids.
+fn store_minima(disks: &HertzDisks, path: &str, count: usize) -> Vec<(u64, MinimumState)> {
+    let db = rusqlite::Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+        .expect("HYDRA_TUNE_STORE opens");
+    let mut q = db
+        .prepare(
+            "SELECT m.id, m.coords FROM minima m JOIN queue q ON q.minimum = m.id \
+             WHERE q.state = 'explored' ORDER BY m.id LIMIT ?1",
+        )
+        .expect("a hydra-batch store");
+    q.query_map([count as i64], |r| {
+        Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?))
+    })
+    .expect("minima")
+    .map(|r| {
+        let (id, coords) = r.expect("a minimum");
+        let coords: Vec<f64> = serde_json::from_str(&coords).expect("coordinates");
+        (id as u64, hydra_batch::explore::characterise(disks, &coords))
+    })
+    .collect()
+}
+
+/// `HYDRA_TUNE_TRACE=m:k`: the climb of string k from the minimum of seed id m (its index, or
+/// its store id), with run seed 1.
 pub fn trace(disks: &HertzDisks, start: &MinimumState, p: &SearchParams, m: u64, k: u64) {
     use hydra_batch::numerics::linalg::{dot, spectrum};
     use hydra_batch::numerics::saddle::count_negative;
