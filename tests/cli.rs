@@ -375,6 +375,7 @@ fn check_saddles(
     );
 
     let mut seen: Vec<(Vec<f64>, Vec<bool>)> = Vec::new();
+    let mut bordering = 0;
     for (id, s) in saddles.iter().enumerate() {
         let w = format!("{what}: saddle {id}");
         let x = fvec(&s["coords"]);
@@ -460,12 +461,14 @@ fn check_saddles(
             e_s - e_far
         );
         assert!(bf > 0.0 && bb > 0.0, "{w}: barriers {bf:e} {bb:e}");
-        // The near side should descend to the start (the saddle is on its basin's boundary);
-        // `connect` records this and does not enforce it.
+        // The near side descends to the start for most saddles: `connect` records this and does
+        // not enforce it, and a climbing string can cross a ridge (an index-2 region) to a saddle
+        // that does not border the start's basin, in paper mode too (32 of its 41 unique saddles
+        // on the tradeoff benchmark's minima border the start; from this test's minimum, seed 4:
+        // 3 of 4). Strict: at least half of them (checked after the loop).
         let near_is_start = s["near_is_start"].as_bool().expect("near_is_start");
-        if strict {
-            assert!(near_is_start, "{w}: the near side does not descend to the start");
-        } else if !near_is_start {
+        bordering += usize::from(near_is_start);
+        if !near_is_start {
             eprintln!(
                 "{w}: WARNING: near side descends to E {} , not to the start",
                 s["near_minimum_energy"]
@@ -554,6 +557,11 @@ fn check_saddles(
             far["label"]
         );
     }
+    assert!(
+        !strict || 2 * bordering >= saddles.len(),
+        "{what}: the near side descends to the start for only {bordering} of {} saddles",
+        saddles.len()
+    );
 }
 
 /// `minimize --random --seed 1` (fast, the default), checked and written to `dir/min.json`.

@@ -53,7 +53,12 @@ pub struct HandOff {
     pub every: u64,
     /// Only when the climbing image's largest force component is below this.
     pub max_force: f64,
-    /// Eigenvalues below `-negative_tol` count as negative in the test.
+    /// Eigenvalues below `-negative_tol` count as negative in the test. Fast mode's 3e-5: a
+    /// contact that closes at the saddle gives a second negative mode that rises to 0 as the
+    /// climbing image nears the saddle (its stiffness goes as `delta^(1/4)`), and the string
+    /// creeps for hundreds of iterations through modes of -1e-5 to -1e-6 that P-RFO, which
+    /// leaves soft modes alone, already crosses; stored saddles' unstable modes are below -8e-5
+    /// (3 of the paper job's 1898 above -1e-4, none above -3e-5).
     pub negative_tol: f64,
     /// And the unstable mode's overlap `|v . tau|` with the string's tangent is at least this
     /// (without it, the hand-off lands on index-2 and index-3 points: model.md section 8).
@@ -154,7 +159,8 @@ impl SearchParams {
 
     /// The fast method: 16 images; an adaptive climbing step (at most 1.6 / lambda_max of the
     /// start's Hessian and 1.0, and no disk moving more than 1e-3 in one step); a cap of 2e4
-    /// iterations; hand-off to P-RFO at index 1; single descents with a Newton polish.
+    /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted); single descents
+    /// with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128
     /// strings against paper mode's saddles; the numbers are in the README): the adaptive step
     /// costs 4 times fewer evaluations per verified saddle than a fixed dt 0.2, reaches more
@@ -178,7 +184,7 @@ impl SearchParams {
             hand_off: Some(HandOff {
                 every: 20,
                 max_force: 1e-4,
-                negative_tol: 1e-6,
+                negative_tol: 3e-5,
                 min_overlap: 0.5,
                 max_move: 0.1,
                 backoff: Some(160),
