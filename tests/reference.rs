@@ -653,3 +653,53 @@ fn all_reference_saddles_with_128_strings() {
         );
     }
 }
+
+/// Fast mode's refinement may take 2 steps that raise |g| (`refine.uphill_steps`): from the
+/// reference minimum, 32 strings with and without them. With them the hand-off refinements that
+/// the monotone rule gave up on succeed, so the strings cost fewer Hessians and evaluations;
+/// every saddle is still refined to a max force below 1e-12 with index 1, and most strings end
+/// where they end without them.
+#[test]
+fn uphill_steps_rescue_hand_off_refinements() {
+    let disks = HertzDisks::paper();
+    let start = start_minimum(&disks);
+    let with = SearchParams::fast();
+    assert_eq!(with.refine.uphill_steps, 2);
+    let mut without = with;
+    without.refine.uphill_steps = 0;
+    let pairs: Vec<(StringAttempt, StringAttempt)> = (0..32u64)
+        .into_par_iter()
+        .map(|k| {
+            let seed = string_seed(1, 0, k);
+            (
+                run_string(&disks, &start, &without, k, seed),
+                run_string(&disks, &start, &with, k, seed),
+            )
+        })
+        .collect();
+    let (mut same_end, mut verified) = (0, 0);
+    for (a, b) in &pairs {
+        if let (Outcome::Saddle, Some(s)) = (b.outcome, &b.saddle) {
+            assert!(s.max_force < 1e-12 && s.index == 1, "string {}", b.string);
+            verified += 1;
+        }
+        let end = |x: &StringAttempt| x.saddle.as_ref().map(|s| s.coords.clone());
+        let agree = match (end(a), end(b)) {
+            (Some(x), Some(y)) => same(&disks, &x, &y),
+            (None, None) => true,
+            _ => false,
+        } && a.outcome == b.outcome;
+        same_end += usize::from(agree);
+    }
+    let sum = |f: &dyn Fn(&(StringAttempt, StringAttempt)) -> u64| pairs.iter().map(f).sum::<u64>();
+    let hessians = (sum(&|p| p.0.hessian_evals), sum(&|p| p.1.hessian_evals));
+    let evals = (sum(&|p| p.0.force_evals), sum(&|p| p.1.force_evals));
+    eprintln!(
+        "32 strings: Hessians {} -> {}, evaluations {} -> {}, {same_end} end alike, {verified} verified",
+        hessians.0, hessians.1, evals.0, evals.1
+    );
+    assert!(hessians.1 < hessians.0, "Hessians {hessians:?}");
+    assert!(evals.1 < evals.0, "evaluations {evals:?}");
+    assert!(same_end >= 28, "only {same_end} of 32 strings end alike");
+    assert!(verified >= 24, "only {verified} of 32 strings verified");
+}

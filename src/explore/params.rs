@@ -159,8 +159,8 @@ impl SearchParams {
 
     /// The fast method: 16 images; an adaptive climbing step (at most 1.6 / lambda_max of the
     /// start's Hessian and 1.0, and no disk moving more than 1e-3 in one step); a cap of 2e4
-    /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted); single descents
-    /// with a Newton polish.
+    /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted), which may take 2
+    /// steps that raise |g|; single descents with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128
     /// strings against paper mode's saddles; the numbers are in the README): the adaptive step
     /// costs 4 times fewer evaluations per verified saddle than a fixed dt 0.2, reaches more
@@ -189,6 +189,10 @@ impl SearchParams {
                 max_move: 0.1,
                 backoff: Some(160),
             }),
+            refine: RefineParams {
+                uphill_steps: 2,
+                ..paper.refine
+            },
             descent: DescentParams {
                 images: 32,
                 max_iter: 30_000,

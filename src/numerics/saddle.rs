@@ -21,6 +21,15 @@ pub struct RefineParams {
     /// `-f/r` (r >= 2 R_min), whose Newton step `g/lambda` is meaningless; 10 covers
     /// `sqrt(2) / (2 R_min)` for the paper's disks, and the cut vanishes as the force does.
     pub soft_factor: f64,
+    /// Steps that raise `|g|` allowed in all, each the first trial of its iteration (the full
+    /// P-RFO step within the trust radius). 0 (the default, and stores made before this
+    /// existed): every accepted step lowers `|g|`. From a climbing image, the first steps often
+    /// raise `|g|` while the iteration heads for the saddle (descending along the modes not
+    /// followed, over contacts that open and close), and the monotone rule then shrinks the
+    /// trust radius until the refinement gives up; the checks of the result (converged, near the
+    /// start point, the index at the refined point) are the same either way.
+    #[serde(default)]
+    pub uphill_steps: u64,
 }
 
 impl Default for RefineParams {
@@ -31,6 +40,7 @@ impl Default for RefineParams {
             max_step: 0.01,
             max_iter: 100,
             soft_factor: 10.0,
+            uphill_steps: 0,
         }
     }
 }
@@ -75,7 +85,7 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// (linear: a full step within the trust radius is followed by a try a quarter step further,
 /// [`try_closing_contact`]). A trust region on the largest coordinate change (at most
 /// `max_step`) shrinks until a step lowers `|g|` (the 2-norm), so every accepted point is better
-/// than the last.
+/// than the last, but for up to `uphill_steps` full steps taken although they raise it.
 pub fn refine_saddle<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -87,6 +97,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
     let mut followed = follow.to_vec();
     let mut trust = p.max_step;
+    let mut uphill = p.uphill_steps;
     let mut trial = Evaluated::scratch(n);
     'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
         iterations += 1;
@@ -155,6 +166,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
         }
         // Trust region on the largest coordinate change: shrink until the step lowers |g|.
         let gnorm = norm(&cur.g);
+        let mut first = true;
         loop {
             let length = full.min(trust);
             trial.step_from(l, &cur.x, &step, length / full);
@@ -169,7 +181,11 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
                 step = length,
                 "p-rfo step"
             );
-            if trial.finite() && norm(&trial.g) < gnorm {
+            let lower = norm(&trial.g) < gnorm;
+            if trial.finite() && (lower || (first && uphill > 0)) {
+                if !lower {
+                    uphill -= 1;
+                }
                 std::mem::swap(&mut cur, &mut trial);
                 if length == full {
                     let kept =
@@ -186,6 +202,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
                 }
                 break;
             }
+            first = false;
             trust = 0.25 * length;
             if trust < 1e-14 {
                 break 'outer;
