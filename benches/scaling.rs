@@ -42,7 +42,9 @@
 //! - `HYDRA_SCALING_BUDGET`: seconds per (N, fraction), everything included (default 45, 60, 200,
 //!   210 for N = 19, 64, 256, 1024; 45 + 0.19 N otherwise),
 //! - `HYDRA_SCALING_SEEDS` (default 8): random starts tried for a jammed minimum (further seeds
-//!   are not started after a fifth of the budget).
+//!   are not started after a fifth of the budget),
+//! - `HYDRA_SCALING_FAST`: JSON laid over fast mode's parameters section by section, e.g.
+//!   `{"refine": {"uphill_steps": 0}}`, to compare parameter sets at large N.
 
 use hydra_batch::explore::{
     characterise, connect, find_minimum, random_configuration, run_string, string_seed, Method,
@@ -238,7 +240,7 @@ fn child(spec: &str) {
 
     // Strings, in order, on every rayon thread. Past the first `max(2, threads)` a string is
     // started only if the mean string so far would still finish within the budget.
-    let p = SearchParams::fast();
+    let p = fast_params();
     let next = AtomicU64::new(0);
     let threads = rayon::current_num_threads();
     let always = threads.max(2) as u64;
@@ -775,6 +777,25 @@ fn parent() {
         "wrote target/scaling/scaling.json ({} total)",
         human(t_all.elapsed().as_secs_f64())
     );
+}
+
+/// Fast mode's parameters with `HYDRA_SCALING_FAST` laid over them (section by section).
+fn fast_params() -> SearchParams {
+    let mut p = serde_json::to_value(SearchParams::fast()).expect("params");
+    if let Ok(over) = std::env::var("HYDRA_SCALING_FAST") {
+        let over: serde_json::Value = serde_json::from_str(&over).expect("HYDRA_SCALING_FAST is JSON");
+        for (section, values) in over.as_object().expect("HYDRA_SCALING_FAST is an object") {
+            match values.as_object() {
+                Some(values) => {
+                    for (k, v) in values {
+                        p[section][k] = v.clone();
+                    }
+                }
+                None => p[section] = values.clone(),
+            }
+        }
+    }
+    serde_json::from_value(p).expect("HYDRA_SCALING_FAST gives valid parameters")
 }
 
 fn main() {

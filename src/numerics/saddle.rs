@@ -27,7 +27,9 @@ pub struct RefineParams {
     /// raise `|g|` while the iteration heads for the saddle (descending along the modes not
     /// followed, over contacts that open and close), and the monotone rule then shrinks the
     /// trust radius until the refinement gives up; the checks of the result (converged, near the
-    /// start point, the index at the refined point) are the same either way.
+    /// start point, the index at the refined point) are the same either way. Fast mode's 2 pay
+    /// for 19 and 64 disks; at 256, where a Hessian with its eigendecomposition costs 11,000
+    /// force evaluations, the refinements they keep going cost more than they save (README).
     #[serde(default)]
     pub uphill_steps: u64,
 }
