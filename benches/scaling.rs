@@ -46,9 +46,12 @@
 //! - `HYDRA_SCALING_FAST`: JSON laid over fast mode's parameters section by section, e.g.
 //!   `{"refine": {"uphill_steps": 0}}`, to compare parameter sets at large N.
 
+#[allow(dead_code)] // (uses the parameter overlay, not the minima or the reference descent)
+mod common;
+
 use hydra_batch::explore::{
     characterise, connect, find_minimum, random_configuration, run_string, string_seed, Method,
-    MinimizeParams, MinimumState, Outcome, SearchParams,
+    MinimizeParams, MinimumState, Outcome,
 };
 use hydra_batch::model::{HertzDisks, Landscape, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS};
 use hydra_batch::numerics::jamming::Label;
@@ -240,7 +243,7 @@ fn child(spec: &str) {
 
     // Strings, in order, on every rayon thread. Past the first `max(2, threads)` a string is
     // started only if the mean string so far would still finish within the budget.
-    let p = fast_params();
+    let p = common::fast_params_with("HYDRA_SCALING_FAST");
     let next = AtomicU64::new(0);
     let threads = rayon::current_num_threads();
     let always = threads.max(2) as u64;
@@ -777,25 +780,6 @@ fn parent() {
         "wrote target/scaling/scaling.json ({} total)",
         human(t_all.elapsed().as_secs_f64())
     );
-}
-
-/// Fast mode's parameters with `HYDRA_SCALING_FAST` laid over them (section by section).
-fn fast_params() -> SearchParams {
-    let mut p = serde_json::to_value(SearchParams::fast()).expect("params");
-    if let Ok(over) = std::env::var("HYDRA_SCALING_FAST") {
-        let over: serde_json::Value = serde_json::from_str(&over).expect("HYDRA_SCALING_FAST is JSON");
-        for (section, values) in over.as_object().expect("HYDRA_SCALING_FAST is an object") {
-            match values.as_object() {
-                Some(values) => {
-                    for (k, v) in values {
-                        p[section][k] = v.clone();
-                    }
-                }
-                None => p[section] = values.clone(),
-            }
-        }
-    }
-    serde_json::from_value(p).expect("HYDRA_SCALING_FAST gives valid parameters")
 }
 
 fn main() {

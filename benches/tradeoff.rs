@@ -284,21 +284,7 @@ fn main() {
     );
     // Tuning: `HYDRA_BENCH_FAST='{"descent": {...}}'` overlays fast mode's parameters, and
     // `HYDRA_BENCH_FAST_ONLY=1` runs fast mode alone (its costs and errors, no comparison).
-    let mut fast_params = serde_json::to_value(SearchParams::fast()).expect("params");
-    if let Ok(over) = std::env::var("HYDRA_BENCH_FAST") {
-        let over: serde_json::Value = serde_json::from_str(&over).expect("HYDRA_BENCH_FAST is JSON");
-        for (section, values) in over.as_object().expect("an object") {
-            match values.as_object() {
-                Some(values) => {
-                    for (k, v) in values {
-                        fast_params[section][k] = v.clone();
-                    }
-                }
-                None => fast_params[section] = values.clone(),
-            }
-        }
-    }
-    let fast_params: SearchParams = serde_json::from_value(fast_params).expect("fast parameters");
+    let fast_params = common::fast_params_with("HYDRA_BENCH_FAST");
     let (fast, _) = run_method(&disks, &minima, &fast_params, strings, 1);
     if std::env::var("HYDRA_BENCH_FAST_ONLY").is_ok() {
         let per = (fast.string_evals + fast.descent_evals) as f64 / fast.verified.max(1) as f64;

@@ -1,8 +1,8 @@
-//! What the tradeoff benchmark and the examples share: their minima, and the accurate descent
-//! that descents are judged against.
+//! What the benchmarks and the examples share: their minima, the accurate descent that descents
+//! are judged against, and fast mode's parameters with a JSON overlay from the environment.
 
 use hydra_batch::explore::{
-    characterise, find_minimum, random_configuration, Method, MinimizeParams, MinimumState,
+    characterise, find_minimum, random_configuration, Method, MinimizeParams, MinimumState, SearchParams,
 };
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::flow::gradient_flow;
@@ -52,4 +52,28 @@ pub fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign:
     let polished = newton(disks, &flow.x, NewtonTarget::Minimum, 1e-15, 60);
     let moved = Identity::max_displacement2(&polished.x, &flow.x).sqrt();
     characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
+}
+
+/// Fast mode's parameters with the JSON object in the environment variable `var` (if set) laid
+/// over them section by section: `{"descent": {"polish": false}}` changes that field alone.
+pub fn fast_params_with(var: &str) -> SearchParams {
+    let mut p = serde_json::to_value(SearchParams::fast()).expect("params");
+    if let Ok(over) = std::env::var(var) {
+        let over: serde_json::Value =
+            serde_json::from_str(&over).unwrap_or_else(|e| panic!("{var} is not JSON: {e}"));
+        for (section, values) in over
+            .as_object()
+            .unwrap_or_else(|| panic!("{var} is not an object"))
+        {
+            match values.as_object() {
+                Some(values) => {
+                    for (k, v) in values {
+                        p[section][k] = v.clone();
+                    }
+                }
+                None => p[section] = values.clone(),
+            }
+        }
+    }
+    serde_json::from_value(p).unwrap_or_else(|e| panic!("{var} gives invalid parameters: {e}"))
 }
