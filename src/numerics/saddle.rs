@@ -5,6 +5,15 @@ use super::linalg::{norm, spectrum};
 use super::minimize::{try_closing_contact, Evaluated, Minimized};
 use crate::model::{max_abs, Landscape};
 
+/// Iterations left to a refinement after its first step that raised `|g|`
+/// ([`RefineParams::uphill_steps`]): the step is a gamble, and one that has not paid off by then
+/// ends as the monotone rule would have ended it. Without the cap, at 256 disks (a Hessian with
+/// its eigendecomposition costs 11,000 force evaluations there) fast mode's strings took 44
+/// Hessians each instead of 34 without uphill steps; with it 29, while at 19 disks the saving
+/// stays (the paper job's first 12 minima: 21.61M string evaluations and 16,356 Hessians,
+/// against 21.55M and 16,875 uncapped, 24.28M and 23,843 without uphill steps).
+const UPHILL_GRACE: u64 = 20;
+
 /// Parameters of the saddle refinement.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -27,9 +36,8 @@ pub struct RefineParams {
     /// raise `|g|` while the iteration heads for the saddle (descending along the modes not
     /// followed, over contacts that open and close), and the monotone rule then shrinks the
     /// trust radius until the refinement gives up; the checks of the result (converged, near the
-    /// start point, the index at the refined point) are the same either way. Fast mode's 2 pay
-    /// for 19 and 64 disks; at 256, where a Hessian with its eigendecomposition costs 11,000
-    /// force evaluations, the refinements they keep going cost more than they save (README).
+    /// start point, the index at the refined point) are the same either way. After the first
+    /// such step the refinement has [`UPHILL_GRACE`] iterations left.
     #[serde(default)]
     pub uphill_steps: u64,
 }
@@ -87,7 +95,8 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// (linear: a full step within the trust radius is followed by a try a quarter step further,
 /// [`try_closing_contact`]). A trust region on the largest coordinate change (at most
 /// `max_step`) shrinks until a step lowers `|g|` (the 2-norm), so every accepted point is better
-/// than the last, but for up to `uphill_steps` full steps taken although they raise it.
+/// than the last, but for up to `uphill_steps` full steps taken although they raise it (after
+/// the first of which the refinement has [`UPHILL_GRACE`] iterations left).
 pub fn refine_saddle<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -100,8 +109,13 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
     let mut followed = follow.to_vec();
     let mut trust = p.max_step;
     let mut uphill = p.uphill_steps;
+    // The iteration of the first step that raised |g|.
+    let mut went_up: Option<u64> = None;
     let mut trial = Evaluated::scratch(n);
     'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
+        if went_up.is_some_and(|t| iterations - t >= UPHILL_GRACE) {
+            break;
+        }
         iterations += 1;
         let max_force = cur.max_force;
         let s = spectrum(l.hessian(&cur.x));
@@ -187,6 +201,7 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
             if trial.finite() && (lower || (first && uphill > 0)) {
                 if !lower {
                     uphill -= 1;
+                    went_up.get_or_insert(iterations);
                 }
                 std::mem::swap(&mut cur, &mut trial);
                 if length == full {
