@@ -243,7 +243,7 @@ fn child(spec: &str) {
 
     // Strings, in order, on every rayon thread. Past the first `max(2, threads)` a string is
     // started only if the mean string so far would still finish within the budget.
-    let p = common::fast_params_with("HYDRA_SCALING_FAST");
+    let p = common::params_with(Method::Fast, "HYDRA_SCALING_FAST");
     let next = AtomicU64::new(0);
     let threads = rayon::current_num_threads();
     let always = threads.max(2) as u64;

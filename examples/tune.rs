@@ -27,8 +27,8 @@ use hydra_batch::explore::{
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::identity::Identity;
 use hydra_batch::numerics::jamming;
+use hydra_batch::store::Store;
 use rayon::prelude::*;
-use serde_json::Value;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -39,22 +39,6 @@ fn env(name: &str, default: usize) -> usize {
         .unwrap_or(default)
 }
 
-fn merge(base: &mut Value, over: &Value) {
-    match (base, over) {
-        (Value::Object(b), Value::Object(o)) => {
-            for (k, v) in o {
-                match b.get_mut(k) {
-                    Some(slot) if slot.is_object() && v.is_object() => merge(slot, v),
-                    _ => {
-                        b.insert(k.clone(), v.clone());
-                    }
-                }
-            }
-        }
-        (b, o) => *b = o.clone(),
-    }
-}
-
 type Saddles = Vec<Vec<(Vec<f64>, Vec<bool>)>>;
 
 fn main() {
@@ -63,11 +47,7 @@ fn main() {
         Ok("paper") => Method::Paper,
         _ => Method::Fast,
     };
-    let mut p = serde_json::to_value(SearchParams::for_method(method)).expect("params");
-    if let Ok(over) = std::env::var("HYDRA_TUNE") {
-        merge(&mut p, &serde_json::from_str(&over).expect("HYDRA_TUNE is JSON"));
-    }
-    let p: SearchParams = serde_json::from_value(p).expect("parameters");
+    let p = common::params_with(method, "HYDRA_TUNE");
     let n_minima = env("HYDRA_TUNE_MINIMA", 3);
     let strings = env("HYDRA_TUNE_STRINGS", 32) as u64;
     let run_seed = env("HYDRA_TUNE_SEED", 1) as u64;
@@ -181,24 +161,22 @@ fn main() {
 /// `HYDRA_TUNE_STORE=path.db`: the first `count` minima that the store's run explored (by id),
 /// with their ids.
 fn store_minima(disks: &HertzDisks, path: &str, count: usize) -> Vec<(u64, MinimumState)> {
-    let db = rusqlite::Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
-        .expect("HYDRA_TUNE_STORE opens");
-    let mut q = db
-        .prepare(
-            "SELECT m.id, m.coords FROM minima m JOIN queue q ON q.minimum = m.id \
-             WHERE q.state = 'explored' ORDER BY m.id LIMIT ?1",
-        )
-        .expect("a hydra-batch store");
-    q.query_map([count as i64], |r| {
-        Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?))
-    })
-    .expect("minima")
-    .map(|r| {
-        let (id, coords) = r.expect("a minimum");
-        let coords: Vec<f64> = serde_json::from_str(&coords).expect("coordinates");
-        (id as u64, hydra_batch::explore::characterise(disks, &coords))
-    })
-    .collect()
+    let store = Store::open_read_only(std::path::Path::new(path)).expect("HYDRA_TUNE_STORE opens");
+    let explored: Vec<i64> = store
+        .report_queue_states()
+        .expect("the queue")
+        .into_iter()
+        .filter(|(_, state)| state == "explored")
+        .map(|(id, _)| id)
+        .take(count)
+        .collect();
+    store
+        .report_minima()
+        .expect("the minima")
+        .into_iter()
+        .filter(|m| explored.contains(&m.id))
+        .map(|m| (m.id as u64, hydra_batch::explore::characterise(disks, &m.coords)))
+        .collect()
 }
 
 /// `HYDRA_TUNE_TRACE=m:k`: the climb of string k from the minimum of seed id m (its index, or

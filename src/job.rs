@@ -159,6 +159,19 @@ fn positive(path: &str, name: &str, v: f64) -> Result<(), JobError> {
     }
 }
 
+/// The parameters of `method` with a job file's `params` object laid over them: keys that the
+/// parameters do not have are refused, objects are merged key by key, anything else replaces
+/// the default; `path` names the source in messages. The job file's rule, also for the
+/// benchmarks and examples that take parameters from the environment.
+pub fn method_params(method: Method, over: Option<&Value>, path: &str) -> Result<SearchParams, JobError> {
+    let mut params = serde_json::to_value(SearchParams::for_method(method)).expect("params encode");
+    if let Some(over) = over {
+        overlay(&mut params, over, "params", path)?;
+    }
+    serde_path_to_error::deserialize(&params)
+        .map_err(|e| field(path, format!("params.{}", e.path()), e.into_inner().to_string()))
+}
+
 impl Job {
     /// Read and validate a job file.
     pub fn load(path: &str) -> Result<(Job, String), JobError> {
@@ -188,12 +201,7 @@ impl Job {
                 e.into_inner().to_string(),
             )
         })?;
-        let mut params = serde_json::to_value(SearchParams::for_method(file.method)).expect("params encode");
-        if let Some(over) = &file.params {
-            overlay(&mut params, over, "params", path)?;
-        }
-        let params: SearchParams = serde_path_to_error::deserialize(&params)
-            .map_err(|e| field(path, format!("params.{}", e.path()), e.into_inner().to_string()))?;
+        let params = method_params(file.method, file.params.as_ref(), path)?;
         let job = Job {
             name: file.name,
             description: file.description,

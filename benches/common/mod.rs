@@ -1,5 +1,5 @@
 //! What the benchmarks and the examples share: their minima, the accurate descent that descents
-//! are judged against, and fast mode's parameters with a JSON overlay from the environment.
+//! are judged against, and parameters with a JSON overlay from the environment.
 
 use hydra_batch::explore::{
     characterise, find_minimum, random_configuration, Method, MinimizeParams, MinimumState, SearchParams,
@@ -54,26 +54,12 @@ pub fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign:
     characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
 }
 
-/// Fast mode's parameters with the JSON object in the environment variable `var` (if set) laid
-/// over them section by section: `{"descent": {"polish": false}}` changes that field alone.
-pub fn fast_params_with(var: &str) -> SearchParams {
-    let mut p = serde_json::to_value(SearchParams::fast()).expect("params");
-    if let Ok(over) = std::env::var(var) {
-        let over: serde_json::Value =
-            serde_json::from_str(&over).unwrap_or_else(|e| panic!("{var} is not JSON: {e}"));
-        for (section, values) in over
-            .as_object()
-            .unwrap_or_else(|| panic!("{var} is not an object"))
-        {
-            match values.as_object() {
-                Some(values) => {
-                    for (k, v) in values {
-                        p[section][k] = v.clone();
-                    }
-                }
-                None => p[section] = values.clone(),
-            }
-        }
-    }
-    serde_json::from_value(p).unwrap_or_else(|e| panic!("{var} gives invalid parameters: {e}"))
+/// The parameters of `method` with the JSON object in the environment variable `var` (if set)
+/// laid over them by the job file's rule ([`hydra_batch::job::method_params`]):
+/// `{"descent": {"polish": false}}` changes that field alone.
+pub fn params_with(method: Method, var: &str) -> SearchParams {
+    let over = std::env::var(var)
+        .ok()
+        .map(|text| serde_json::from_str(&text).unwrap_or_else(|e| panic!("{var} is not JSON: {e}")));
+    hydra_batch::job::method_params(method, over.as_ref(), var).unwrap_or_else(|e| panic!("{e}"))
 }
