@@ -1,6 +1,7 @@
 //! Kernel benchmarks: energy + gradient of Hertzian disk packings against a plain all-pairs
 //! baseline, the 19-disk Hessian, its eigendecomposition and its count of negative modes by
-//! inertia, and one climbing string in paper and fast mode.
+//! inertia (and at 256 and 1024 disks both against nalgebra's unblocked solvers), and one climbing string
+//! in paper and fast mode.
 //!
 //! Run with `cargo bench --bench kernel`. The run takes about one minute after compiling (every
 //! group sets its own warm-up, measurement time and sample size). After criterion's groups a
@@ -293,6 +294,38 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
         eprintln!(
             "eigen N=19: eigendecomposition {full:.0} ns, negative modes by inertia {count:.0} ns ({:.1}x)",
             full / count
+        );
+    }
+    // From `linalg::LARGE` on, faer's blocked solvers; nalgebra's, which served every size
+    // before, is the baseline: its decomposition, and the tridiagonal form on which the count was
+    // computed. (Best of 3 calls at 256 disks; one call at 1024, where nalgebra takes seconds.)
+    for case in cases.iter().filter(|c| c.n >= 256) {
+        let m = case.disks.hessian(&case.x);
+        let ms = |f: &mut dyn FnMut() -> f64| {
+            if case.n > 256 {
+                let t = Instant::now();
+                black_box(f());
+                t.elapsed().as_secs_f64() * 1e3
+            } else {
+                ns_per_call(3, f) * 1e-6
+            }
+        };
+        let full = ms(&mut || spectrum(black_box(m.clone())).values[0]);
+        let full_base = ms(&mut || nalgebra::SymmetricEigen::new(black_box(m.clone())).eigenvalues[0]);
+        let count = ms(&mut || count_below(black_box(&m), -1e-6).unwrap_or(0) as f64);
+        let count_base = ms(&mut || {
+            nalgebra::SymmetricTridiagonal::new(black_box(m.clone()))
+                .unpack_tridiagonal()
+                .0[0]
+        });
+        eprintln!(
+            "eigen N={} (dimension {}): eigendecomposition {full:.1} ms (nalgebra's {full_base:.1} ms, \
+             {:.1}x), negative modes by inertia {count:.1} ms (nalgebra's tridiagonal form alone \
+             {count_base:.1} ms, {:.1}x)",
+            case.n,
+            2 * case.n,
+            full_base / full,
+            count_base / count
         );
     }
     eprintln!("strings from the reference minimum (setup run)");

@@ -6,8 +6,9 @@
 //!
 //! - the time of one force evaluation (energy + gradient) at a jammed minimum,
 //! - the time of one dense Hessian plus its eigendecomposition (`numerics::linalg::spectrum`),
-//!   which fast mode uses in every hand-off test, every P-RFO step, every Newton polish and in the
-//!   jamming analysis,
+//!   which fast mode uses in every P-RFO step, every Newton polish and in the jamming analysis,
+//!   and plus the count of its negative modes (`linalg::count_below`), which every hand-off test
+//!   asks first,
 //! - climbing strings (`run_string`, `SearchParams::fast()`) from that minimum, in parallel with
 //!   rayon, and the descents (`connect`) of each unique verified saddle as soon as it is found:
 //!   force evaluations and CPU seconds per verified saddle (`Outcome::Saddle`) and per explored
@@ -55,7 +56,7 @@ use hydra_batch::explore::{
 };
 use hydra_batch::model::{HertzDisks, Landscape, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS};
 use hydra_batch::numerics::jamming::Label;
-use hydra_batch::numerics::linalg::spectrum;
+use hydra_batch::numerics::linalg::{count_below, spectrum};
 use serde_json::{json, Value};
 use std::hint::black_box;
 use std::io::BufRead;
@@ -226,16 +227,22 @@ fn child(spec: &str) {
     let spectrum_s = best_seconds(0.5, || spectrum(disks.hessian(&start.coords)).values[0]) - hessian_s;
     let values_only_s =
         best_seconds(0.3, || disks.hessian(&start.coords).symmetric_eigenvalues()[0]) - hessian_s;
+    // (What the hand-off test asks first: the count of modes below its tolerance.)
+    let count_s = best_seconds(0.3, || {
+        count_below(&disks.hessian(&start.coords), -3e-5).unwrap_or(0) as f64
+    }) - hessian_s;
     eprintln!(
-        "  N={n} phi={}: force eval {eval_ns:.0} ns, Hessian {:.2} ms + spectrum {:.1} ms (eigenvalues only {:.1} ms)",
+        "  N={n} phi={}: force eval {eval_ns:.0} ns, Hessian {:.2} ms + spectrum {:.1} ms (count of negative modes {:.1} ms, nalgebra's eigenvalues only {:.1} ms)",
         fraction_name(phi),
         hessian_s * 1e3,
         spectrum_s * 1e3,
+        count_s * 1e3,
         values_only_s * 1e3
     );
     emit(json!({
         "kind": "timing", "force_eval_ns": eval_ns, "hessian_ms": hessian_s * 1e3,
         "spectrum_ms": spectrum_s * 1e3, "eigenvalues_only_ms": values_only_s * 1e3,
+        "count_below_ms": count_s * 1e3,
         "energy": start.energy, "rattlers": start.jamming.rattlers.iter().filter(|&&r| r).count(),
         "pair_contacts": start.jamming.pair_contacts, "wall_contacts": start.jamming.wall_contacts,
         "seconds": t0.elapsed().as_secs_f64(),
@@ -683,10 +690,11 @@ fn parent() {
             .collect();
         at_saddles.sort_by(f64::total_cmp);
         notes.push(format!(
-            "N={} phi={phi}: one Hessian+eigen at the minimum = {} = {:.0} force evals (eigenvalues only: {}){}; setup: find_minimum {} with {:.0} Hessians (x {} = {}), characterise {}",
+            "N={} phi={phi}: one Hessian+eigen at the minimum = {} = {:.0} force evals (the count of negative modes: {}, nalgebra's eigenvalues only: {}){}; setup: find_minimum {} with {:.0} Hessians (x {} = {}), characterise {}",
             r.n,
             human(he),
             he / r.eval_s(),
+            human(f(t, "count_below_ms") * 1e-3),
             human(f(t, "eigenvalues_only_ms") * 1e-3),
             if at_saddles.is_empty() {
                 String::new()

@@ -1,6 +1,17 @@
-//! Small dense symmetric eigenproblems (the Hessians of up to a few hundred disks).
+//! Dense symmetric eigenproblems and inertia counts of Hessians.
+//!
+//! Below [`LARGE`] (the 19 and 64 disks of the paper and the tests) nalgebra's unblocked solvers:
+//! fastest there, and the stored networks depend on their results to the bit. From [`LARGE`] on,
+//! faer's blocked ones, where the Hessians dominate a string's cost: at 256 and 1024 disks the
+//! decomposition with vectors is 2.5 and 4 times faster than nalgebra's, and the inertia count by
+//! `LBL^T` 7 and 15 times faster than nalgebra's tridiagonal form alone (`cargo bench --bench
+//! kernel -- eigen`).
 
 use nalgebra::{DMatrix, SymmetricEigen, SymmetricTridiagonal};
+
+/// The matrix dimension from which faer decomposes and counts: the Hessians of 96 disks and more,
+/// the systems whose force kernel uses a cell list.
+pub const LARGE: usize = 192;
 
 /// Eigenvalues in ascending order and the matching eigenvectors (as columns).
 pub struct Spectrum {
@@ -14,6 +25,11 @@ pub struct Spectrum {
 /// sigma, a rounding error of about 1e-16 sigma), with sigma of the order of the matrix's entries.
 fn decompose(h: DMatrix<f64>, vectors: bool) -> (Vec<f64>, Option<DMatrix<f64>>) {
     let n = h.nrows();
+    if n >= LARGE {
+        if let Some(result) = decompose_blocked(&h, vectors) {
+            return result;
+        }
+    }
     let scale = h.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     let finite = |e: &SymmetricEigen<f64, nalgebra::Dyn>| {
         e.eigenvalues.iter().all(|v| v.is_finite())
@@ -45,6 +61,73 @@ fn decompose(h: DMatrix<f64>, vectors: bool) -> (Vec<f64>, Option<DMatrix<f64>>)
     })
 }
 
+/// faer's decomposition (eigenvalues ascending), or None where the matrix or a result is not
+/// finite or the iteration did not converge (the caller then tries nalgebra's).
+fn decompose_blocked(h: &DMatrix<f64>, vectors: bool) -> Option<(Vec<f64>, Option<DMatrix<f64>>)> {
+    if !h.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let n = h.nrows();
+    let a = faer::MatRef::from_column_major_slice(h.as_slice(), n, n);
+    let (values, vectors) = if vectors {
+        let e = a.self_adjoint_eigen(faer::Side::Lower).ok()?;
+        let values: Vec<f64> = e.S().column_vector().iter().copied().collect();
+        let u = e.U();
+        (values, Some(DMatrix::from_fn(n, n, |r, c| u[(r, c)])))
+    } else {
+        (a.self_adjoint_eigenvalues(faer::Side::Lower).ok()?, None)
+    };
+    let finite = values
+        .iter()
+        .chain(vectors.iter().flat_map(|v| v.iter()))
+        .all(|v| v.is_finite());
+    finite.then_some((values, vectors))
+}
+
+/// The number of eigenvalues of the symmetric `h` below `x` by Sylvester's law of inertia on the
+/// Bunch-Kaufman factorisation `P (h - x I) P^T = L B L^T` (faer's `lblt`): the count of negative
+/// eigenvalues of `B`, whose blocks are 1 x 1 (the sign of `d`; `d = 0` counts as below, as in
+/// [`count_below`]) or 2 x 2 `[[a, b], [b, c]]` (one negative eigenvalue where `ac - b^2 < 0`,
+/// two where the determinant is positive and `a + c < 0`, and where it is zero one eigenvalue
+/// at 0 and one of the sign of `a + c`). None where the factors are not finite.
+fn count_below_blocked(h: &DMatrix<f64>, x: f64) -> Option<usize> {
+    let n = h.nrows();
+    let shifted = faer::Mat::<f64>::from_fn(n, n, |r, c| if r == c { h[(r, c)] - x } else { h[(r, c)] });
+    let f = shifted.lblt(faer::Side::Lower);
+    let (d, e) = (f.B_diag().column_vector(), f.B_subdiag().column_vector());
+    let (mut count, mut k) = (0, 0);
+    while k < n {
+        if k + 1 < n && e[k] != 0.0 {
+            count += block_below(d[k], e[k], d[k + 1])?;
+            k += 2;
+        } else {
+            if !d[k].is_finite() {
+                return None;
+            }
+            count += usize::from(d[k] <= 0.0);
+            k += 1;
+        }
+    }
+    Some(count)
+}
+
+/// The eigenvalues of `[[a, b], [b, c]]` at or below 0, from the signs of its determinant and
+/// trace; None where either is not finite. (Bunch-Kaufman's 2 x 2 pivots are indefinite, a
+/// negative determinant, in exact arithmetic; the other cases guard against rounding.)
+fn block_below(a: f64, b: f64, c: f64) -> Option<usize> {
+    let (det, trace) = (a * c - b * b, a + c);
+    if !det.is_finite() || !trace.is_finite() {
+        return None;
+    }
+    Some(if det < 0.0 {
+        1
+    } else if det > 0.0 {
+        2 * usize::from(trace < 0.0)
+    } else {
+        1 + usize::from(trace <= 0.0)
+    })
+}
+
 /// Eigen-decomposition of a symmetric matrix, sorted ascending. Non-finite only for a non-finite
 /// matrix or where every shifted decomposition failed.
 pub fn spectrum(h: DMatrix<f64>) -> Spectrum {
@@ -66,14 +149,25 @@ pub fn spectrum(h: DMatrix<f64>) -> Spectrum {
 /// `-pivmin` (as LAPACK's `dstebz`), so an eigenvalue exactly at `x` counts as below it. A fifth
 /// of a full decomposition's cost for the 19-disk Hessian: the hand-off test rejects most points
 /// on their index alone. Where the tridiagonal form is not finite, the eigenvalues of [`decompose`]
-/// (with its shifted retries) are counted. None for a non-finite matrix or `x`, or where no
-/// decomposition is finite.
+/// (with its shifted retries) are counted. From [`LARGE`] on, the inertia of a Bunch-Kaufman
+/// factorisation instead (a quarter of the tridiagonalisation's operations, blocked), with the
+/// same fallback. None for a non-finite matrix or `x`, or where no decomposition is finite.
 pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     if !h.iter().all(|v| v.is_finite()) || !x.is_finite() {
         return None;
     }
     if h.nrows() == 0 {
         return Some(0);
+    }
+    if h.nrows() >= LARGE {
+        if let Some(count) = count_below_blocked(h, x) {
+            return Some(count);
+        }
+        let values = eigenvalues(h.clone());
+        return values
+            .iter()
+            .all(|v| v.is_finite())
+            .then(|| values.iter().filter(|&&v| v < x).count());
     }
     let (d, e) = SymmetricTridiagonal::new(h.clone()).unpack_tridiagonal();
     if !d.iter().chain(e.iter()).all(|v| v.is_finite()) {
@@ -102,9 +196,11 @@ pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     Some(count)
 }
 
-/// Eigenvalues only, ascending.
+/// Eigenvalues only, ascending. (Below [`LARGE`] computed with the eigenvectors, so that they are
+/// [`spectrum`]'s to the bit.)
 pub fn eigenvalues(h: DMatrix<f64>) -> Vec<f64> {
-    let (mut v, _) = decompose(h, true);
+    let vectors = h.nrows() < LARGE;
+    let (mut v, _) = decompose(h, vectors);
     v.sort_by(f64::total_cmp);
     v
 }
@@ -148,12 +244,13 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// Symmetric test matrices: dense random, sparse (mostly zero, like a Hessian with few
-    /// contacts) with entries over 14 decades, repeated eigenvalues, diagonal, and zero.
-    fn matrices() -> Vec<DMatrix<f64>> {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    /// Symmetric test matrices of the sizes `sizes`: dense random, sparse (mostly zero, like a
+    /// Hessian with few contacts) with entries over 14 decades, repeated eigenvalues, diagonal,
+    /// and zero.
+    fn kinds(sizes: &[usize], seed: u64) -> Vec<DMatrix<f64>> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut out = Vec::new();
-        for n in [1usize, 2, 3, 5, 16, 38, 64] {
+        for &n in sizes {
             let dense = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
             out.push(&dense + dense.transpose());
             let mut sparse = DMatrix::zeros(n, n);
@@ -176,9 +273,70 @@ mod tests {
         out
     }
 
+    /// Test matrices below [`LARGE`], where nalgebra decomposes and counts.
+    fn matrices() -> Vec<DMatrix<f64>> {
+        kinds(&[1, 2, 3, 5, 16, 38, 64], 5)
+    }
+
+    /// Test matrices at and above [`LARGE`], where faer decomposes and counts: the [`kinds`],
+    /// and the Hessian of 100 disks at 0.84 packing fraction at random places (contacts of every
+    /// overlap, most entries zero).
+    fn large_matrices() -> Vec<DMatrix<f64>> {
+        use crate::model::{HertzDisks, Landscape};
+        let mut out = kinds(&[LARGE, LARGE + 13], 7);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let mut disks = HertzDisks::paper_like(100);
+        let (side, _) = disks.box_size();
+        let scale = (0.7390 / 0.84_f64).sqrt();
+        disks = HertzDisks::new(disks.radii().to_vec(), side * scale, side * scale, disks.kappa()).unwrap();
+        let (lx, ly) = disks.box_size();
+        let x: Vec<f64> = (0..200)
+            .map(|k| rng.gen_range(0.0..1.0) * if k % 2 == 0 { lx } else { ly })
+            .collect();
+        out.push(disks.hessian(&x));
+        out
+    }
+
+    #[test]
+    fn large_spectra_are_nalgebras_and_orthonormal() {
+        for h in large_matrices() {
+            let n = h.nrows();
+            let scale = h.iter().fold(0.0_f64, |m, v| m.max(v.abs())).max(1e-300);
+            let tol = 1e-13 * scale * n as f64;
+            let blocked = spectrum(h.clone());
+            let mut reference: Vec<f64> = SymmetricEigen::new(h.clone())
+                .eigenvalues
+                .iter()
+                .copied()
+                .collect();
+            reference.sort_by(f64::total_cmp);
+            for (a, b) in blocked.values.iter().zip(&reference) {
+                assert!(
+                    (a - b).abs() <= tol,
+                    "n {n}: eigenvalue {a} against nalgebra's {b}"
+                );
+            }
+            assert_eq!(eigenvalues(h.clone()).len(), n);
+            for (a, b) in eigenvalues(h.clone()).iter().zip(&reference) {
+                assert!(
+                    (a - b).abs() <= tol,
+                    "n {n}: eigenvalue {a} (values only) against {b}"
+                );
+            }
+            let v = &blocked.vectors;
+            let residual =
+                &h * v - v * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(blocked.values.clone()));
+            let residual = residual.iter().fold(0.0_f64, |m, r| m.max(r.abs()));
+            assert!(residual <= tol, "n {n}: |H V - V L| {residual}");
+            let gram = v.transpose() * v - DMatrix::<f64>::identity(n, n);
+            let gram = gram.iter().fold(0.0_f64, |m, r| m.max(r.abs()));
+            assert!(gram <= 1e-13 * n as f64, "n {n}: |V^T V - I| {gram}");
+        }
+    }
+
     #[test]
     fn count_below_agrees_with_the_spectrum() {
-        for h in matrices() {
+        for h in matrices().into_iter().chain(large_matrices()) {
             let n = h.nrows();
             let scale = h.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
             let values = spectrum(h.clone()).values;
@@ -205,6 +363,25 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn two_by_two_blocks_count_their_eigenvalues_at_or_below_zero() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let [a, b, c] = [(); 3].map(|_| rng.gen_range(-1.0..1.0));
+            let values = eigenvalues(DMatrix::from_row_slice(2, 2, &[a, b, b, c]));
+            if values.iter().any(|v: &f64| v.abs() < 1e-12) {
+                continue;
+            }
+            let expected = values.iter().filter(|&&v| v < 0.0).count();
+            assert_eq!(block_below(a, b, c), Some(expected), "{a} {b} {c}: {values:?}");
+        }
+        // A zero eigenvalue counts as below, as in `count_below`.
+        assert_eq!(block_below(1.0, 1.0, 1.0), Some(1));
+        assert_eq!(block_below(-1.0, 1.0, -1.0), Some(2));
+        assert_eq!(block_below(0.0, 0.0, 0.0), Some(2));
+        assert_eq!(block_below(f64::INFINITY, 0.0, 1.0), None);
     }
 
     #[test]
