@@ -286,6 +286,34 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
         );
     }
     if let Some(case19) = cases.iter().find(|c| c.n == 19) {
+        // Where the 19-disk evaluation's time goes: the same positions with the radii halved (no
+        // pair contact: the pair scan and the fixed costs) and 2 of those disks (the fixed costs).
+        let (lx, ly) = case19.disks.box_size();
+        let halved = |n: usize| {
+            let radii = case19.disks.radii()[..n].iter().map(|r| 0.5 * r).collect();
+            HertzDisks::new(radii, lx, ly, case19.disks.kappa()).expect("halved radii fit")
+        };
+        let mut grad = vec![0.0; case19.disks.dim()];
+        let full = ns_per_call(case19.reps, || {
+            case19.disks.energy_gradient(black_box(&case19.x), &mut grad)
+        });
+        let (scan, two) = (halved(19), halved(2));
+        assert!(scan.contacts(&case19.x).pairs.is_empty() && two.contacts(&case19.x[..4]).pairs.is_empty());
+        let no_contacts = ns_per_call(case19.reps, || {
+            scan.energy_gradient(black_box(&case19.x), &mut grad)
+        });
+        let fixed = ns_per_call(case19.reps, || {
+            two.energy_gradient(black_box(&case19.x[..4]), &mut grad[..4])
+        });
+        let contacts = case19.disks.contacts(&case19.x);
+        eprintln!(
+            "energy+gradient N=19: {full:.0} ns with {} pair and {} wall contacts; the same positions \
+             without pair contacts (radii halved, {} wall contacts) {no_contacts:.0} ns; 2 of those \
+             disks {fixed:.0} ns",
+            contacts.pairs.len(),
+            contacts.walls.len(),
+            scan.contacts(&case19.x).walls.len()
+        );
         let h = ns_per_call(20_000, || case19.disks.hessian(black_box(&case19.x))[(0, 0)]);
         eprintln!("hessian N=19: {h:.0} ns");
         let m = case19.disks.hessian(&case19.x);
