@@ -326,7 +326,8 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
     }
     // From `linalg::LARGE` on, faer's blocked solvers; nalgebra's, which served every size
     // before, is the baseline: its decomposition, and the tridiagonal form on which the count was
-    // computed. (Best of 3 calls at 256 disks; one call at 1024, where nalgebra takes seconds.)
+    // computed. (At 256 disks the best of 3 means of 3 calls; at 1024, where nalgebra takes
+    // seconds, one call.)
     for case in cases.iter().filter(|c| c.n >= 256) {
         let m = case.disks.hessian(&case.x);
         let ms = |f: &mut dyn FnMut() -> f64| {

@@ -112,13 +112,20 @@ fn count_below_blocked(h: &DMatrix<f64>, x: f64) -> Option<usize> {
 }
 
 /// The eigenvalues of `[[a, b], [b, c]]` at or below 0, from the signs of its determinant and
-/// trace; None where either is not finite. (Bunch-Kaufman's 2 x 2 pivots are indefinite, a
-/// negative determinant, in exact arithmetic; the other cases guard against rounding.)
+/// trace, computed on the block scaled to a largest entry of 1 (so that neither overflows nor
+/// underflows to a wrong sign: entries of 1e-170 square to 0 unscaled); None where an entry is
+/// not finite. (Bunch-Kaufman's 2 x 2 pivots are indefinite, a negative determinant, in exact
+/// arithmetic; the other cases guard against rounding.)
 fn block_below(a: f64, b: f64, c: f64) -> Option<usize> {
-    let (det, trace) = (a * c - b * b, a + c);
-    if !det.is_finite() || !trace.is_finite() {
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
         return None;
     }
+    let m = a.abs().max(b.abs()).max(c.abs());
+    if m == 0.0 {
+        return Some(2);
+    }
+    let (a, b, c) = (a / m, b / m, c / m);
+    let (det, trace) = (a * c - b * b, a + c);
     Some(if det < 0.0 {
         1
     } else if det > 0.0 {
@@ -382,6 +389,29 @@ mod tests {
         assert_eq!(block_below(-1.0, 1.0, -1.0), Some(2));
         assert_eq!(block_below(0.0, 0.0, 0.0), Some(2));
         assert_eq!(block_below(f64::INFINITY, 0.0, 1.0), None);
+        // Entries whose products underflow or overflow unscaled.
+        assert_eq!(block_below(0.0, 1e-170, 0.0), Some(1));
+        assert_eq!(block_below(1e-170, 1e-200, 1e-170), Some(0));
+        assert_eq!(block_below(-1e200, 1e200, 0.5e200), Some(1));
+        assert_eq!(block_below(-1e200, 1e-100, -1e200), Some(2));
+    }
+
+    /// At and above [`LARGE`]: eigenvalues exactly at the threshold count as below (as the Sturm
+    /// count below [`LARGE`]), and matrices whose factorisation underflows or overflows are counted
+    /// right (through the scaled 2 x 2 rule, or the fallback to the decomposition).
+    #[test]
+    fn large_counts_at_ties_and_extreme_scales() {
+        let n = LARGE;
+        assert_eq!(count_below(&DMatrix::zeros(n, n), 0.0), Some(n));
+        let diagonal = DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |i, _| i as f64));
+        assert_eq!(count_below(&diagonal, 5.0), Some(6));
+        assert_eq!(count_below(&diagonal, 5.5), Some(6));
+        // Blocks [[0, b], [b, 0]] (eigenvalues +-b) along the diagonal: Bunch-Kaufman takes each
+        // as a 2 x 2 pivot.
+        for b in [1e-170, 1.0, 1e200] {
+            let h = DMatrix::from_fn(n, n, |r, c| if r / 2 == c / 2 && r != c { b } else { 0.0 });
+            assert_eq!(count_below(&h, 0.0), Some(n / 2), "b = {b}");
+        }
     }
 
     #[test]
