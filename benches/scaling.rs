@@ -388,6 +388,13 @@ impl Run {
             .as_ref()
             .map_or(f64::NAN, |t| (f(t, "hessian_ms") + f(t, "spectrum_ms")) * 1e-3)
     }
+    /// One dense Hessian plus the count of its negative modes (what a hand-off test that fails
+    /// on the index costs), seconds.
+    fn hessian_count_s(&self) -> f64 {
+        self.timing
+            .as_ref()
+            .map_or(f64::NAN, |t| (f(t, "hessian_ms") + f(t, "count_below_ms")) * 1e-3)
+    }
     /// CPU seconds of an explored minimum of 128 strings: measured when 128 strings finished,
     /// else the mean string and descent cost per string times 128.
     fn per_minimum(&self) -> Option<(f64, bool)> {
@@ -628,19 +635,23 @@ fn parent() {
             },
             minimum_col
         );
-        // Where the time goes: the strings' Hessians (each with an eigendecomposition) at the
-        // measured unit cost, against the measured string CPU time.
+        // Where the time goes: the strings' Hessians at the measured unit costs, against the
+        // measured string CPU time. A Hessian is a full spectrum (P-RFO steps, passing hand-off
+        // tests) or only a count of negative modes (failing ones), and the strings do not record
+        // which: the share lies between all counts and all spectra.
         let k = r.finished() as f64;
         let hess_share = r.string_hessians() * r.hessian_eigen_s() / r.string_seconds();
+        let hess_share_low = r.string_hessians() * r.hessian_count_s() / r.string_seconds();
         let eval_share = r.string_evals() * r.eval_s() / r.string_seconds();
         let setup = r.seeds.last().expect("seed");
         let setup_h = f(setup, "hessian_evals");
         let dominant = if r.finished() > 0 {
             format!(
-                "N={} phi={phi}: per string {:.0} force evals and {:.0} Hessian+eigen; of the string time, Hessian+eigen ~{:.0}%, force evals ~{:.0}%",
+                "N={} phi={phi}: per string {:.0} force evals and {:.0} Hessians; of the string time, the Hessians ~{:.0}% if all were counts of negative modes, ~{:.0}% if all were spectra; force evals ~{:.0}%",
                 r.n,
                 r.string_evals() / k,
                 r.string_hessians() / k,
+                100.0 * hess_share_low,
                 100.0 * hess_share,
                 100.0 * eval_share
             )
@@ -728,6 +739,7 @@ fn parent() {
             "descent_cpu_seconds": r.connect_seconds(),
             "force_evals_per_verified": per_verified(evals), "cpu_seconds_per_verified": per_verified(secs),
             "hessian_share_of_string_time": if k > 0.0 { hess_share } else { f64::NAN },
+            "hessian_share_of_string_time_if_counts": if k > 0.0 { hess_share_low } else { f64::NAN },
             "cpu_seconds_per_minimum_128": r.per_minimum().map(|m| m.0),
             "per_minimum_extrapolated": r.per_minimum().map(|m| m.1),
             "model": modelled.map(|(base, h, e, s)| json!({"from_n": base, "hessians_per_string": h, "force_evals_per_string": e, "cpu_seconds_per_string": s, "cpu_seconds_per_minimum_128": s * PAPER_STRINGS})),
