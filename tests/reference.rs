@@ -15,7 +15,7 @@ use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::identity::Identity;
 use hydra_batch::numerics::jamming;
 use hydra_batch::numerics::linalg::{eigenvalues, spectrum};
-use hydra_batch::numerics::saddle::{count_negative, refine_saddle, RefineParams};
+use hydra_batch::numerics::saddle::{count_negative, refine_saddle, refine_saddle_from, RefineParams};
 use hydra_batch::numerics::string::{climb, ClimbParams, StringStop};
 use rayon::prelude::*;
 use serde_json::Value;
@@ -244,6 +244,18 @@ fn reference_saddles_refine_to_index_1() {
             .collect();
         let m = refine_saddle(&disks, &x, &follow, &RefineParams::default());
         hessians += m.hessian_evals;
+        // Given the spectrum at the start (as the hand-off test has it), the same refinement to
+        // the bit, one Hessian fewer.
+        let given = spectrum(disks.hessian(&x));
+        let g = refine_saddle_from(&disks, &x, &follow, &RefineParams::default(), Some(given));
+        assert!(
+            g.x == m.x && g.energy == m.energy && g.iterations == m.iterations,
+            "saddle {id}: refine_saddle_from differs"
+        );
+        assert_eq!(
+            (g.force_evals, g.hessian_evals + 1),
+            (m.force_evals, m.hessian_evals)
+        );
         let ev = eigenvalues(disks.hessian(&m.x));
         eprintln!(
             "reference saddle {id}: E {e_ref:.6e} -> {:.6e} ({:+.1e}), max force {:.0e} -> {:.0e}, lowest {:.3e} -> {:.3e}",

@@ -15,7 +15,7 @@ use crate::numerics::identity::Identity;
 use crate::numerics::jamming::{self, Jamming, Label};
 use crate::numerics::linalg::{count_below, dot, eigenvalues, spectrum};
 use crate::numerics::minimize::{self, Minimized, NewtonTarget};
-use crate::numerics::saddle::{count_negative, refine_saddle};
+use crate::numerics::saddle::{count_negative, refine_saddle, refine_saddle_from};
 use crate::numerics::string::{self, Images, StringStop};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -271,7 +271,9 @@ pub fn run_string(
                 failed();
                 return false;
             }
-            let refined = refine_saddle(disks, x, tau, &p.refine);
+            // (The refinement starts from this spectrum: one decomposition fewer per test that
+            // passes.)
+            let refined = refine_saddle_from(disks, x, tau, &p.refine, Some(s));
             cost.0 += refined.iterations;
             cost.1 += refined.force_evals;
             cost.2 += refined.hessian_evals;

@@ -1,7 +1,7 @@
 //! Newton-type refinement of a saddle (partitioned rational function optimisation with mode
 //! following) and the count of negative Hessian modes.
 
-use super::linalg::{norm, spectrum};
+use super::linalg::{norm, spectrum, Spectrum};
 use super::minimize::{try_closing_contact, Evaluated, Minimized};
 use crate::model::{max_abs, Landscape};
 
@@ -103,6 +103,20 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
     follow: &[f64],
     p: &RefineParams,
 ) -> Minimized {
+    refine_saddle_from(l, x0, follow, p, None)
+}
+
+/// [`refine_saddle`] given the spectrum of the Hessian at `x0` (the hand-off test's), which its
+/// first iteration uses instead of decomposing that Hessian again; `hessian_evals` then counts
+/// only the Hessians it computes itself. The same result as [`refine_saddle`], to the bit. (At
+/// 1024 disks a spectrum takes 1.5 s.)
+pub fn refine_saddle_from<L: Landscape + ?Sized>(
+    l: &L,
+    x0: &[f64],
+    follow: &[f64],
+    p: &RefineParams,
+    mut first: Option<Spectrum>,
+) -> Minimized {
     let n = x0.len();
     let mut cur = Evaluated::at(l, x0.to_vec());
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
@@ -118,8 +132,10 @@ pub fn refine_saddle<L: Landscape + ?Sized>(
         }
         iterations += 1;
         let max_force = cur.max_force;
-        let s = spectrum(l.hessian(&cur.x));
-        hessian_evals += 1;
+        let s = first.take().unwrap_or_else(|| {
+            hessian_evals += 1;
+            spectrum(l.hessian(&cur.x))
+        });
         let scale = s.values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         let zero = 1e-12 * scale;
         let cut = zero.max(p.soft_factor * max_force);
