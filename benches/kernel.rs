@@ -298,7 +298,8 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
             case19.disks.energy_gradient(black_box(&case19.x), &mut grad)
         });
         let (scan, two) = (halved(19), halved(2));
-        assert!(scan.contacts(&case19.x).pairs.is_empty() && two.contacts(&case19.x[..4]).pairs.is_empty());
+        let scan_contacts = scan.contacts(&case19.x);
+        assert!(scan_contacts.pairs.is_empty() && two.contacts(&case19.x[..4]).pairs.is_empty());
         let no_contacts = ns_per_call(case19.reps, || {
             scan.energy_gradient(black_box(&case19.x), &mut grad)
         });
@@ -312,7 +313,7 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
              disks {fixed:.0} ns",
             contacts.pairs.len(),
             contacts.walls.len(),
-            scan.contacts(&case19.x).walls.len()
+            scan_contacts.walls.len()
         );
         let h = ns_per_call(20_000, || case19.disks.hessian(black_box(&case19.x))[(0, 0)]);
         eprintln!("hessian N=19: {h:.0} ns");

@@ -228,8 +228,10 @@ fn child(spec: &str) {
     let values_only_s =
         best_seconds(0.3, || disks.hessian(&start.coords).symmetric_eigenvalues()[0]) - hessian_s;
     // (What the hand-off test asks first: the count of modes below its tolerance.)
+    let p = common::params_with(Method::Fast, "HYDRA_SCALING_FAST");
+    let tol = p.hand_off.map_or(0.0, |h| h.negative_tol);
     let count_s = best_seconds(0.3, || {
-        count_below(&disks.hessian(&start.coords), -3e-5).unwrap_or(0) as f64
+        count_below(&disks.hessian(&start.coords), -tol).unwrap_or(0) as f64
     }) - hessian_s;
     eprintln!(
         "  N={n} phi={}: force eval {eval_ns:.0} ns, Hessian {:.2} ms + spectrum {:.1} ms (count of negative modes {:.1} ms, nalgebra's eigenvalues only {:.1} ms)",
@@ -250,7 +252,6 @@ fn child(spec: &str) {
 
     // Strings, in order, on every rayon thread. Past the first `max(2, threads)` a string is
     // started only if the mean string so far would still finish within the budget.
-    let p = common::params_with(Method::Fast, "HYDRA_SCALING_FAST");
     let next = AtomicU64::new(0);
     let threads = rayon::current_num_threads();
     let always = threads.max(2) as u64;

@@ -166,25 +166,29 @@ pub fn count_below(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     if h.nrows() == 0 {
         return Some(0);
     }
-    if h.nrows() >= LARGE {
-        if let Some(count) = count_below_blocked(h, x) {
-            return Some(count);
-        }
+    let counted = if h.nrows() >= LARGE {
+        count_below_blocked(h, x)
+    } else {
+        count_below_sturm(h, x)
+    };
+    counted.or_else(|| {
+        // Where the factors are not finite (nalgebra's Householder step can fail on finite,
+        // mostly-zero matrices, see [`decompose`]), the decomposition with its shifted retries
+        // decides.
         let values = eigenvalues(h.clone());
-        return values
+        values
             .iter()
             .all(|v| v.is_finite())
-            .then(|| values.iter().filter(|&&v| v < x).count());
-    }
+            .then(|| values.iter().filter(|&&v| v < x).count())
+    })
+}
+
+/// [`count_below`] by the Sturm sequence of nalgebra's Householder tridiagonal form; None where
+/// that form is not finite.
+fn count_below_sturm(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     let (d, e) = SymmetricTridiagonal::new(h.clone()).unpack_tridiagonal();
     if !d.iter().chain(e.iter()).all(|v| v.is_finite()) {
-        // nalgebra's Householder step can fail on finite, mostly-zero matrices (see
-        // [`decompose`]); the decomposition with its shifted retries decides.
-        let values = eigenvalues(h.clone());
-        return values
-            .iter()
-            .all(|v| v.is_finite())
-            .then(|| values.iter().filter(|&&v| v < x).count());
+        return None;
     }
     let largest_e2 = e.iter().fold(1.0_f64, |m, v| m.max(v * v));
     let pivmin = f64::MIN_POSITIVE * largest_e2;
