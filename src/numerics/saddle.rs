@@ -1,7 +1,7 @@
 //! Newton-type refinement of a saddle (partitioned rational function optimisation with mode
 //! following) and the count of negative Hessian modes.
 
-use super::linalg::{norm, spectrum, Spectrum};
+use super::linalg::{norm, spectrum, Spectrum, LARGE};
 use super::minimize::{try_closing_contact, Evaluated, Minimized};
 use crate::model::{max_abs, Landscape};
 
@@ -13,6 +13,18 @@ use crate::model::{max_abs, Landscape};
 /// stays (the paper job's first 12 minima: 21.61M string evaluations and 16,356 Hessians,
 /// against 21.55M and 16,875 uncapped, 24.28M and 23,843 without uphill steps).
 const UPHILL_GRACE: u64 = 20;
+
+/// From [`LARGE`] on, a refinement ends after this many iterations in a row that each change
+/// the max force by less than [`STALL_CHANGE`] (relative): steps that the trust region cut to a
+/// sliver, because the P-RFO direction no longer lowers `|g|`. A refinement in that state
+/// mostly stays there until it runs out of iterations, each with a Hessian and its
+/// eigendecomposition (1.4 s at 1024 disks): at 256 disks 8 of 43 hand-off refinements did so (20
+/// iterations each, the [`UPHILL_GRACE`]), and none of the 28 that converged had a single such
+/// iteration. Not always: one of the reference strings at 19 disks (tests/reference.rs) has 4
+/// such iterations and then converges in 3 more. Below [`LARGE`], where a Hessian costs a few
+/// hundred force evaluations, the refinement goes on as it always has.
+const STALL_ITERATIONS: u64 = 3;
+const STALL_CHANGE: f64 = 1e-3;
 
 /// Parameters of the saddle refinement.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -96,7 +108,8 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// [`try_closing_contact`]). A trust region on the largest coordinate change (at most
 /// `max_step`) shrinks until a step lowers `|g|` (the 2-norm), so every accepted point is better
 /// than the last, but for up to `uphill_steps` full steps taken although they raise it (after
-/// the first of which the refinement has [`UPHILL_GRACE`] iterations left).
+/// the first of which the refinement has [`UPHILL_GRACE`] iterations left). From [`LARGE`] on, a
+/// refinement that stalls ends early ([`STALL_ITERATIONS`]).
 pub fn refine_saddle<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -126,8 +139,10 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
     // The iteration of the first step that raised |g|.
     let mut went_up: Option<u64> = None;
     let mut trial = Evaluated::scratch(n);
+    // Iterations in a row that changed the max force by less than STALL_CHANGE.
+    let mut stalled = 0;
     'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
-        if went_up.is_some_and(|t| iterations - t >= UPHILL_GRACE) {
+        if went_up.is_some_and(|t| iterations - t >= UPHILL_GRACE) || stalled >= STALL_ITERATIONS {
             break;
         }
         iterations += 1;
@@ -233,6 +248,11 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
                 if length == trust {
                     trust = (2.0 * trust).min(p.max_step);
                 }
+                if n >= LARGE && (cur.max_force - max_force).abs() < STALL_CHANGE * max_force {
+                    stalled += 1;
+                } else {
+                    stalled = 0;
+                }
                 break;
             }
             first = false;
@@ -247,4 +267,70 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
 /// Number of eigenvalues below `-tol`.
 pub fn count_negative(values: &[f64], tol: f64) -> usize {
     values.iter().filter(|&&v| v < -tol).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    /// `E = x_0 - eps x_0^2 / 2 + sum_(i >= 1) x_i^2` in `dim` coordinates: an index-1 saddle at
+    /// `x_0 = 1 / eps`, far from the start, on a slope of force about 1 that every step (at most
+    /// `max_step`) lowers by only `eps max_step`.
+    struct Slope {
+        eps: f64,
+        dim: usize,
+    }
+
+    impl Landscape for Slope {
+        fn dim(&self) -> usize {
+            self.dim
+        }
+        fn energy(&self, x: &[f64]) -> f64 {
+            x[0] - 0.5 * self.eps * x[0] * x[0] + x[1..].iter().map(|v| v * v).sum::<f64>()
+        }
+        fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+            grad[0] = 1.0 - self.eps * x[0];
+            for (g, v) in grad[1..].iter_mut().zip(&x[1..]) {
+                *g = 2.0 * v;
+            }
+            self.energy(x)
+        }
+        fn hessian(&self, _: &[f64]) -> DMatrix<f64> {
+            DMatrix::from_fn(self.dim, self.dim, |r, c| match (r, c) {
+                (0, 0) => -self.eps,
+                _ if r == c => 2.0,
+                _ => 0.0,
+            })
+        }
+    }
+
+    fn refine_on(eps: f64, dim: usize, max_iter: u64) -> Minimized {
+        let mut follow = vec![0.0; dim];
+        follow[0] = 1.0;
+        let p = RefineParams {
+            max_iter,
+            ..RefineParams::default()
+        };
+        refine_saddle(&Slope { eps, dim }, &vec![0.0; dim], &follow, &p)
+    }
+
+    #[test]
+    fn from_large_on_a_refinement_that_stalls_ends_after_stall_iterations() {
+        let stalled = refine_on(1e-6, LARGE, 100);
+        assert!(!stalled.converged);
+        assert_eq!(stalled.iterations, STALL_ITERATIONS, "{stalled:?}");
+        assert_eq!(stalled.hessian_evals, STALL_ITERATIONS);
+        // Below LARGE it goes on to its last iteration.
+        let small = refine_on(1e-6, 2, 100);
+        assert!(!small.converged && small.iterations == 100, "{small:?}");
+        // Where each step changes the force by more than STALL_CHANGE the refinement goes on, and
+        // reaches the saddle (at x_0 = 1 / eps = 2.5, 250 steps of 0.01).
+        let moving = refine_on(0.4, LARGE, 1000);
+        assert!(
+            moving.converged && (moving.x[0] - 2.5).abs() < 1e-12,
+            "{:?}",
+            moving.x[0]
+        );
+    }
 }
