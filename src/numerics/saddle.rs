@@ -15,16 +15,26 @@ use crate::model::{max_abs, Landscape};
 const UPHILL_GRACE: u64 = 20;
 
 /// From [`LARGE`] on, a refinement ends after this many iterations in a row that each change
-/// the max force by less than [`STALL_CHANGE`] (relative): steps that the trust region cut to a
-/// sliver, because the P-RFO direction no longer lowers `|g|`. A refinement in that state
-/// mostly stays there until it runs out of iterations, each with a Hessian and its
-/// eigendecomposition (1.4 s at 1024 disks): at 256 disks 8 of 43 hand-off refinements did so (20
-/// iterations each, the [`UPHILL_GRACE`]), and none of the 28 that converged had a single such
-/// iteration. Not always: one of the reference strings at 19 disks (tests/reference.rs) has 4
-/// such iterations and then converges in 3 more. Below [`LARGE`], where a Hessian costs a few
-/// hundred force evaluations, the refinement goes on as it always has.
+/// the max force by less than [`STALL_CHANGE`]: it has stalled (at 256 disks, on steps the trust
+/// region had cut to slivers) and would mostly stay so until its iterations run out, each with a
+/// Hessian and its eigendecomposition (1.4 s at 1024 disks). Not always: one of the reference
+/// strings at 19 disks (tests/reference.rs) has 4 such iterations and then converges in 3 more.
+/// Below [`LARGE`], where a Hessian costs a few hundred force evaluations, refinements go on as
+/// they always have.
 const STALL_ITERATIONS: u64 = 3;
+/// The relative change of the max force below which an iteration counts as stalled. None of the
+/// 28 hand-off refinements that converged in 40 strings at 256 disks had one such iteration;
+/// 8 of the 15 that failed spent most of their 20 iterations on them.
 const STALL_CHANGE: f64 = 1e-3;
+
+/// Stalled iterations in a row after one that took the max force from `before` to `after`.
+fn stalled_after(stalled: u64, before: f64, after: f64) -> u64 {
+    if (after - before).abs() < STALL_CHANGE * before {
+        stalled + 1
+    } else {
+        0
+    }
+}
 
 /// Parameters of the saddle refinement.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -140,7 +150,7 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
     let mut went_up: Option<u64> = None;
     let mut trial = Evaluated::scratch(n);
     // Iterations in a row that changed the max force by less than STALL_CHANGE.
-    let mut stalled = 0;
+    let mut stalled: u64 = 0;
     'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
         if went_up.is_some_and(|t| iterations - t >= UPHILL_GRACE) || stalled >= STALL_ITERATIONS {
             break;
@@ -248,10 +258,8 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
                 if length == trust {
                     trust = (2.0 * trust).min(p.max_step);
                 }
-                if n >= LARGE && (cur.max_force - max_force).abs() < STALL_CHANGE * max_force {
-                    stalled += 1;
-                } else {
-                    stalled = 0;
+                if n >= LARGE {
+                    stalled = stalled_after(stalled, max_force, cur.max_force);
                 }
                 break;
             }
@@ -316,17 +324,31 @@ mod tests {
     }
 
     #[test]
+    fn stalled_iterations_are_relative_changes_below_stall_change_in_a_row() {
+        // Relative: the same change is a stall at force 1 and not at force 1e-6 ...
+        assert_eq!(stalled_after(0, 1.0, 1.0 - 0.5 * STALL_CHANGE), 1);
+        assert_eq!(stalled_after(0, 1e-6, 1e-6 * (1.0 - 2.0 * STALL_CHANGE)), 0);
+        assert_eq!(stalled_after(2, 1e-6, 1e-6 * (1.0 + 0.5 * STALL_CHANGE)), 3);
+        // ... and an iteration that moves the force ends the run.
+        assert_eq!(stalled_after(2, 1.0, 0.9), 0);
+        assert_eq!(stalled_after(2, 1.0, 1.1), 0);
+    }
+
+    #[test]
     fn from_large_on_a_refinement_that_stalls_ends_after_stall_iterations() {
         let stalled = refine_on(1e-6, LARGE, 100);
         assert!(!stalled.converged);
         assert_eq!(stalled.iterations, STALL_ITERATIONS, "{stalled:?}");
         assert_eq!(stalled.hessian_evals, STALL_ITERATIONS);
         // Below LARGE it goes on to its last iteration.
-        let small = refine_on(1e-6, 2, 100);
-        assert!(!small.converged && small.iterations == 100, "{small:?}");
+        for dim in [2, LARGE - 1] {
+            let small = refine_on(1e-6, dim, 100);
+            assert!(!small.converged && small.iterations == 100, "{dim}: {small:?}");
+        }
         // Where each step changes the force by more than STALL_CHANGE the refinement goes on, and
         // reaches the saddle (at x_0 = 1 / eps = 2.5, 250 steps of 0.01).
         let moving = refine_on(0.4, LARGE, 1000);
+        // (Newton's last step is exact on this quadratic.)
         assert!(
             moving.converged && (moving.x[0] - 2.5).abs() < 1e-12,
             "{:?}",
