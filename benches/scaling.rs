@@ -54,7 +54,7 @@ use hydra_batch::explore::{
     characterise, connect, find_minimum, random_configuration, run_string, string_seed, Method,
     MinimizeParams, MinimumState, Outcome,
 };
-use hydra_batch::model::{HertzDisks, Landscape, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS};
+use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::jamming::Label;
 use hydra_batch::numerics::linalg::{count_below, spectrum};
 use serde_json::{json, Value};
@@ -86,22 +86,10 @@ fn fraction_name(phi: Fraction) -> String {
 /// `n` disks, 8/19 of them large, the paper's radii, in a square box: `paper_like(n)` or the box
 /// that gives packing fraction `phi`.
 fn system(n: usize, phi: Fraction) -> HertzDisks {
-    match phi {
-        None => HertzDisks::paper_like(n),
-        Some(phi) => {
-            let large = ((n as f64) * 8.0 / 19.0).round() as usize;
-            let area = std::f64::consts::PI
-                * (large as f64 * PAPER_LARGE_RADIUS.powi(2)
-                    + (n - large) as f64 * PAPER_SMALL_RADIUS.powi(2));
-            HertzDisks::bidisperse(
-                large,
-                n - large,
-                PAPER_LARGE_RADIUS,
-                PAPER_SMALL_RADIUS,
-                (area / phi).sqrt(),
-            )
-        }
-    }
+    phi.map_or_else(
+        || HertzDisks::paper_like(n),
+        |phi| HertzDisks::paper_like_at(n, phi),
+    )
 }
 
 fn packing_fraction(disks: &HertzDisks) -> f64 {

@@ -424,6 +424,11 @@ fn paper_system_and_paper_like_sizes() {
     };
     let phi_paper = phi(&p);
     assert!((phi_paper - 0.7386).abs() < 1e-3, "{phi_paper}");
+    for n in [64, 100, 1024] {
+        let d = HertzDisks::paper_like_at(n, 0.84);
+        assert_eq!(d.radii(), HertzDisks::paper_like(n).radii());
+        assert!((phi(&d) - 0.84).abs() < 1e-12, "n = {n}: {}", phi(&d));
+    }
     for n in [128, 300] {
         let d = HertzDisks::paper_like(n);
         let (lx, ly) = d.box_size();

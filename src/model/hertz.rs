@@ -199,6 +199,23 @@ impl HertzDisks {
         Self::bidisperse(n_large, n_small, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS, side)
     }
 
+    /// [`HertzDisks::paper_like`]'s disks in the square box of packing fraction `phi`
+    /// (`sum pi R^2 / side^2`): the scaling benchmark's systems, denser than the paper's, whose
+    /// random minima jam from 64 disks on.
+    pub fn paper_like_at(n: usize, phi: f64) -> Self {
+        let n_large = ((n as f64) * 8.0 / 19.0).round() as usize;
+        let area = std::f64::consts::PI
+            * (n_large as f64 * PAPER_LARGE_RADIUS.powi(2)
+                + (n - n_large) as f64 * PAPER_SMALL_RADIUS.powi(2));
+        Self::bidisperse(
+            n_large,
+            n - n_large,
+            PAPER_LARGE_RADIUS,
+            PAPER_SMALL_RADIUS,
+            (area / phi).sqrt(),
+        )
+    }
+
     pub fn n(&self) -> usize {
         self.radii.len()
     }

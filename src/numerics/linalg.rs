@@ -296,10 +296,7 @@ mod tests {
         use crate::model::{HertzDisks, Landscape};
         let mut out = kinds(&[LARGE, LARGE + 13], 7);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
-        let mut disks = HertzDisks::paper_like(100);
-        let (side, _) = disks.box_size();
-        let scale = (0.7390 / 0.84_f64).sqrt();
-        disks = HertzDisks::new(disks.radii().to_vec(), side * scale, side * scale, disks.kappa()).unwrap();
+        let disks = HertzDisks::paper_like_at(100, 0.84);
         let (lx, ly) = disks.box_size();
         let x: Vec<f64> = (0..200)
             .map(|k| rng.gen_range(0.0..1.0) * if k % 2 == 0 { lx } else { ly })
