@@ -202,6 +202,17 @@ impl Job {
             )
         })?;
         let params = method_params(file.method, file.params.as_ref(), path)?;
+        if params.method != file.method {
+            return Err(field(
+                path,
+                "params.method",
+                format!(
+                    "{} differs from the job's `method` {}; the method is chosen by the top-level `method`",
+                    serde_json::to_string(&params.method).expect("a method encodes"),
+                    serde_json::to_string(&file.method).expect("a method encodes")
+                ),
+            ));
+        }
         let job = Job {
             name: file.name,
             description: file.description,

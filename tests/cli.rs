@@ -1028,7 +1028,25 @@ fn bad_input_table() {
             "neither --random nor --from",
             s(&["minimize"]),
             2,
-            "required arguments were not provided",
+            "<--random|--from <file>>",
+        ),
+        (
+            "--max-iter 0",
+            s(&["saddles", "--from", &min, "--max-iter", "0"]),
+            2,
+            "invalid value '0' for '--max-iter",
+        ),
+        (
+            "--log bogus",
+            s(&["--log", "bogus", "minimize", "--random"]),
+            2,
+            "possible values: error, warn, info, debug, trace",
+        ),
+        (
+            "--log after the subcommand",
+            s(&["minimize", "--random", "--log", "deubg"]),
+            2,
+            "invalid value 'deubg' for '--log",
         ),
         (
             "saddles without --from",

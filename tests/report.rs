@@ -567,8 +567,9 @@ fn export_graphml_and_gexf_load_in_networkx_with_multi_edges_and_float_energies(
     let db = store();
     let before = digest(db);
     let dir = tempfile::tempdir().unwrap();
-    let graphml = dir.path().join("net.graphml");
-    let gexf = dir.path().join("net.gexf");
+    // In directories that do not exist yet: created, as `report` creates its directory.
+    let graphml = dir.path().join("new").join("net.graphml");
+    let gexf = dir.path().join("newer").join("deeper").join("net.gexf");
     for (format, out) in [("graphml", &graphml), ("gexf", &gexf)] {
         let r = hydra(&["export", "--db", s(db), "--format", format, "--out", s(out)]);
         assert_eq!(r.code, Some(0), "{format}: {}", r.stderr);

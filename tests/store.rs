@@ -1289,6 +1289,26 @@ fn refuses_init_over_an_existing_file_and_commands_on_a_missing_store() {
         before,
         "a command on a missing store created files"
     );
+    // A directory where the store should be, and a store in a directory that does not exist.
+    let a_dir = dir.path().join("a-directory.db");
+    std::fs::create_dir(&a_dir).unwrap();
+    for args in [
+        vec!["run", "--db", s(&a_dir), "--quiet"],
+        vec!["resume", "--db", s(&a_dir), "--quiet"],
+        vec!["status", "--db", s(&a_dir)],
+        vec!["sql", "--db", s(&a_dir), "SELECT 1"],
+    ] {
+        refused(&args, 2, "not a hydra-batch store (it is a directory)", &[]);
+    }
+    assert!(listing(&a_dir).is_empty(), "files appeared in the directory");
+    let nowhere = dir.path().join("no-such-dir").join("store.db");
+    refused(
+        &["init", "--job", s(&tiny), "--db", s(&nowhere)],
+        2,
+        "no directory",
+        &[],
+    );
+    assert!(!dir.path().join("no-such-dir").exists());
     // Bad flags.
     refused(&["run", "--db", s(&db), "--workers", "0"], 2, "--workers", &[&db]);
     refused(
@@ -1481,6 +1501,14 @@ fn refuses_bad_job_files() {
             "zero max_move",
             with(&|v| v["params"] = json!({"climb": {"max_move": 0.0}})),
             vec!["field `params.climb.max_move`", "above 0"],
+        ),
+        (
+            "params.method against method",
+            with(&|v| {
+                v["method"] = json!("fast");
+                v["params"] = json!({"method": "paper"});
+            }),
+            vec!["field `params.method`", "differs from the job's `method`"],
         ),
         (
             "unknown param",

@@ -36,6 +36,7 @@ pub struct RunArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct StatusArgs {
+    /// The store (opened read-only).
     #[arg(long, value_name = "FILE")]
     pub db: PathBuf,
     /// Print JSON instead of text.
@@ -52,6 +53,7 @@ pub enum Format {
 
 #[derive(clap::Args, Debug)]
 pub struct SqlArgs {
+    /// The store (opened read-only).
     #[arg(long, value_name = "FILE")]
     pub db: PathBuf,
     /// Output format.
@@ -66,6 +68,7 @@ fn store_error(e: StoreError) -> CliError {
         StoreError::Missing(_)
         | StoreError::Exists(_)
         | StoreError::NotOurs(..)
+        | StoreError::NoDirectory(..)
         | StoreError::Newer { .. } => CliError::Usage(e.to_string()),
         StoreError::Leased { .. } => CliError::Busy(e.to_string()),
         other => CliError::Failure(other.into()),

@@ -53,11 +53,34 @@ impl CliError {
     about = "Maps the energy landscape of jammed granular packings with the hydra string method"
 )]
 pub struct Cli {
-    /// Log level: error, warn, info, debug or trace (logs go to stderr).
-    #[arg(long, global = true, default_value = "warn")]
-    pub log: String,
+    /// Log level (logs go to stderr).
+    #[arg(long, global = true, value_enum, default_value_t = LogLevel::Warn)]
+    pub log: LogLevel,
     #[command(subcommand)]
     pub command: Command,
+}
+
+/// The levels of `--log`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LogLevel {
+    Error,
+    Warn,
+    Info,
+    Debug,
+    Trace,
+}
+
+impl LogLevel {
+    fn filter(self) -> tracing_subscriber::filter::LevelFilter {
+        use tracing_subscriber::filter::LevelFilter;
+        match self {
+            LogLevel::Error => LevelFilter::ERROR,
+            LogLevel::Warn => LevelFilter::WARN,
+            LogLevel::Info => LevelFilter::INFO,
+            LogLevel::Debug => LevelFilter::DEBUG,
+            LogLevel::Trace => LevelFilter::TRACE,
+        }
+    }
 }
 
 #[derive(Subcommand, Debug)]
@@ -92,7 +115,7 @@ pub fn main() -> i32 {
             return if e.use_stderr() { exit::USAGE } else { exit::OK };
         }
     };
-    init_tracing(&cli.log);
+    init_tracing(cli.log);
     let result = match cli.command {
         Command::Minimize(args) => oneshot::minimize(args),
         Command::Saddles(args) => oneshot::saddles(args),
@@ -118,12 +141,10 @@ pub fn main() -> i32 {
     }
 }
 
-fn init_tracing(level: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_new(level)
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+fn init_tracing(level: LogLevel) {
     use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
+        .with_max_level(level.filter())
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .try_init();

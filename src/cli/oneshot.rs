@@ -15,11 +15,12 @@ use serde_json::{json, Value};
 use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
+#[command(group(clap::ArgGroup::new("start").required(true).args(["random", "from"])))]
 pub struct MinimizeArgs {
     /// Start from a uniformly random configuration of the paper's system (or of `--disks`).
-    #[arg(long, conflicts_with = "from", required_unless_present = "from")]
+    #[arg(long)]
     pub random: bool,
-    /// Seed of the random start.
+    /// Seed of the random start (default 1).
     #[arg(long, requires = "random")]
     pub seed: Option<u64>,
     /// Number of disks of a random start: the paper's size ratio and packing fraction (default 19,
@@ -57,8 +58,8 @@ pub struct SaddlesArgs {
     /// Images of the climbing string (default 30 for paper, 16 for fast).
     #[arg(long)]
     pub images: Option<usize>,
-    /// Iteration cap of a climbing string (default 5e5).
-    #[arg(long)]
+    /// Iteration cap of a climbing string (default 5e5 for paper, 2e4 for fast).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub max_iter: Option<u64>,
     /// Threads (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]

@@ -17,6 +17,7 @@ pub struct ReportArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct ExportArgs {
+    /// The store to export (opened read-only).
     #[arg(long, value_name = "FILE")]
     pub db: PathBuf,
     /// graphml and gexf write one file; pathsample and csv a directory.

@@ -136,8 +136,11 @@ pub fn export(db: &Path, format: Format, out: &Path) -> Result<Vec<PathBuf>> {
         std::fs::write(&path, bytes).map_err(io(&path))?;
         Ok(path)
     };
+    // Like `report`, create what is missing of the path.
     if !format.directory_files().is_empty() {
         std::fs::create_dir_all(out).map_err(io(out))?;
+    } else if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io(parent))?;
     }
     match format {
         Format::Graphml => Ok(vec![write(out.to_path_buf(), graphml(&net).as_bytes())?]),

@@ -574,6 +574,14 @@ pub fn init(db: &Path, job: &Job, job_text: &str) -> Result<InitSummary, InitErr
     if db.exists() {
         return Err(StoreError::Exists(db.to_path_buf()).into());
     }
+    // Before the start minimum's search, and in the user's words rather than the temporary file's.
+    let dir = db
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(StoreError::NoDirectory(db.to_path_buf(), dir.to_path_buf()).into());
+    }
     let disks = job.disks().map_err(InitError::Job)?;
     let (starts, summary) = match (job.sampling, job.random_minima) {
         (Sampling::Random, Some(count)) => {

@@ -22,6 +22,8 @@ pub enum StoreError {
     Exists(PathBuf),
     #[error("{0}: not a hydra-batch store ({1})")]
     NotOurs(PathBuf, String),
+    #[error("{0}: cannot create a store there: no directory {1} (create it first)")]
+    NoDirectory(PathBuf, PathBuf),
     #[error("{path}: store schema version {found} is newer than this program supports ({supported}); use a newer hydra-batch")]
     Newer {
         path: PathBuf,
@@ -376,6 +378,12 @@ impl Store {
     fn open_with(path: &Path, flags: OpenFlags) -> Result<Store> {
         if !path.exists() {
             return Err(StoreError::Missing(path.to_path_buf()));
+        }
+        if path.is_dir() {
+            return Err(StoreError::NotOurs(
+                path.to_path_buf(),
+                "it is a directory".into(),
+            ));
         }
         let conn = Connection::open_with_flags(path, flags).map_err(|source| StoreError::Sqlite {
             path: path.to_path_buf(),
