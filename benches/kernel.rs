@@ -250,6 +250,48 @@ fn bench_strings(c: &mut Criterion, disks: &HertzDisks, start: &MinimumState) ->
     costs
 }
 
+/// The contacts' arithmetic that no correctly rounded kernel avoids, with nothing else: for each
+/// pair contact, `r = sqrt(r2)`, `delta = s - r`, `q = sqrt(sqrt(delta))`, the energy term `delta
+/// delta q` (summed) and the force factor `kappa delta q / r` (stored), 4 contacts at a time with
+/// AVX2, from `r2` and `s` laid out in arrays (no pair scan, gathers, walls or gradient sums).
+/// `r2.len()` is a multiple of 4. `None` without AVX2.
+fn contact_floor(r2: &[f64], s: &[f64], kappa: f64, out: &mut [f64]) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, all that `contact_floor_avx2` requires.
+            return Some(unsafe { contact_floor_avx2(r2, s, kappa, out) });
+        }
+    }
+    let _ = (r2, s, kappa, out);
+    None
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn contact_floor_avx2(r2: &[f64], s: &[f64], kappa: f64, out: &mut [f64]) -> f64 {
+    use std::arch::x86_64::*;
+    assert!(r2.len().is_multiple_of(4) && s.len() == r2.len() && out.len() == r2.len());
+    let k = _mm256_set1_pd(kappa);
+    let mut e = _mm256_setzero_pd();
+    for t in (0..r2.len()).step_by(4) {
+        let (a, b, o) = (&r2[t..t + 4], &s[t..t + 4], &mut out[t..t + 4]);
+        // SAFETY: each slice is 4 f64, the 32 bytes read or written.
+        let (r2v, sv) = unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr())) };
+        let r = _mm256_sqrt_pd(r2v);
+        let delta = _mm256_sub_pd(sv, r);
+        let q = _mm256_sqrt_pd(_mm256_sqrt_pd(delta));
+        e = _mm256_add_pd(e, _mm256_mul_pd(_mm256_mul_pd(delta, delta), q));
+        let c = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(k, delta), q), r);
+        // SAFETY: as above.
+        unsafe { _mm256_storeu_pd(o.as_mut_ptr(), c) };
+    }
+    let mut lanes = [0.0; 4];
+    // SAFETY: `lanes` is 4 f64.
+    unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), e) };
+    lanes.iter().sum()
+}
+
 /// Best of three timings of `reps` calls of `f`, in ns per call.
 fn ns_per_call(reps: u32, mut f: impl FnMut() -> f64) -> f64 {
     (0..3)
@@ -315,6 +357,34 @@ fn summary(cases: &[Case], strings: &[StringCost]) {
             contacts.walls.len(),
             scan_contacts.walls.len()
         );
+        // The floor: the contacts' square roots and divisions alone (padded to a multiple of 4
+        // with copies of the first contact, as the library's kernel pads its lists).
+        let (radii, x) = (case19.disks.radii(), &case19.x);
+        let (mut r2, mut s): (Vec<f64>, Vec<f64>) = contacts
+            .pairs
+            .iter()
+            .map(|&(i, j)| {
+                let (dx, dy) = (x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]);
+                (dx * dx + dy * dy, radii[i] + radii[j])
+            })
+            .unzip();
+        while !r2.len().is_multiple_of(4) {
+            r2.push(r2[0]);
+            s.push(s[0]);
+        }
+        let mut out = vec![0.0; r2.len()];
+        let kappa = case19.disks.kappa();
+        if contact_floor(&r2, &s, kappa, &mut out).is_some() {
+            let floor = ns_per_call(case19.reps, || {
+                contact_floor(black_box(&r2), black_box(&s), kappa, &mut out).unwrap_or(0.0)
+            });
+            eprintln!(
+                "energy+gradient N=19 floor: the {} contacts' 3 square roots and 1 division each, 4 \
+                 at a time with nothing else, {floor:.0} ns ({:.0}% of {full:.0} ns)",
+                contacts.pairs.len(),
+                100.0 * floor / full
+            );
+        }
         let h = ns_per_call(20_000, || case19.disks.hessian(black_box(&case19.x))[(0, 0)]);
         eprintln!("hessian N=19: {h:.0} ns");
         let m = case19.disks.hessian(&case19.x);
