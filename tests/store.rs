@@ -1394,6 +1394,123 @@ fn refuses_to_run_a_read_only_store() {
     assert!(fingerprint(&db) == before);
 }
 
+/// A store in a directory the user may not write (a shared results directory): `status`, `sql`,
+/// `report` and `export` read it (SQLite cannot create the `-shm` file a WAL reader needs, so the
+/// store is opened as immutable), and nothing appears in the directory. With a `-wal` file there
+/// (commits not in the main file) it is refused instead of read without them. As root the
+/// commands run as nobody through setpriv, or the test is skipped with a message.
+#[test]
+fn reads_a_store_in_a_directory_it_may_not_write() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let shared = dir.path().join("shared");
+    std::fs::create_dir(&shared).unwrap();
+    let db = init_store(&shared, &data("tiny.json"), "results.db");
+    ok(&["run", "--db", s(&db), "--workers", "2", "--quiet"]);
+    let minima = hb(&[
+        "sql",
+        "--db",
+        s(&db),
+        "--format",
+        "csv",
+        "SELECT COUNT(*) FROM minima",
+    ]);
+    let mine = dir.path().join("mine");
+    std::fs::create_dir(&mine).unwrap();
+    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let blocked = std::fs::write(shared.join("probe"), b"").is_err();
+    let mut prefix: Vec<String> = Vec::new();
+    if !blocked {
+        // Root. `shared` stays root's (0555); nobody gets a directory of its own for outputs.
+        let probe = run_program(
+            "setpriv",
+            &[
+                "--reuid=65534",
+                "--regid=65534",
+                "--clear-groups",
+                BIN,
+                "--version",
+            ],
+        );
+        let chown = run_program("chown", &["65534:65534", s(&mine)]);
+        if probe.code != Some(0) || chown.code != Some(0) {
+            eprintln!(
+                "SKIPPED reads_a_store_in_a_directory_it_may_not_write: running as root and cannot \
+                 run as nobody via setpriv: {}{}",
+                probe.stderr, chown.stderr
+            );
+            return;
+        }
+        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+        prefix = ["--reuid=65534", "--regid=65534", "--clear-groups", BIN]
+            .iter()
+            .map(|a| a.to_string())
+            .collect();
+    }
+    let as_user = |args: &[&str]| -> Out {
+        if prefix.is_empty() {
+            hb(args)
+        } else {
+            let mut all: Vec<&str> = prefix.iter().map(String::as_str).collect();
+            all.extend_from_slice(args);
+            run_program("setpriv", &all)
+        }
+    };
+    let before = fingerprint(&db);
+    let files = listing(&shared);
+    let out = as_user(&["status", "--db", s(&db)]);
+    assert_eq!(out.code, Some(0), "status: {out:?}");
+    assert!(out.stdout.contains("explored"), "{}", out.stdout);
+    let out = as_user(&[
+        "sql",
+        "--db",
+        s(&db),
+        "--format",
+        "csv",
+        "SELECT COUNT(*) FROM minima",
+    ]);
+    assert_eq!(out.code, Some(0), "sql: {out:?}");
+    assert_eq!(out.stdout, minima.stdout, "sql reads every minimum");
+    let report = mine.join("report");
+    let out = as_user(&["report", "--db", s(&db), "--out", s(&report)]);
+    assert_eq!(out.code, Some(0), "report: {out:?}");
+    assert!(report.join("index.html").exists());
+    let graphml = mine.join("net.graphml");
+    let out = as_user(&[
+        "export",
+        "--db",
+        s(&db),
+        "--format",
+        "graphml",
+        "--out",
+        s(&graphml),
+    ]);
+    assert_eq!(out.code, Some(0), "export: {out:?}");
+    assert!(fingerprint(&db) == before, "a read changed the store");
+    assert_eq!(listing(&shared), files, "files appeared beside the store");
+    // A commit that is only in the -wal file (a connection that never checkpointed): it is read,
+    // or the store is refused; never a snapshot without it.
+    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let c = Connection::open(&db).unwrap();
+    c.pragma_update(None, "wal_autocheckpoint", 0).unwrap();
+    c.execute("UPDATE job SET name = 'changed in the wal'", [])
+        .unwrap();
+    assert!(shared.join("results.db-wal").metadata().unwrap().len() > 0);
+    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let out = as_user(&["sql", "--db", s(&db), "--format", "csv", "SELECT name FROM job"]);
+    if out.code == Some(0) {
+        assert!(
+            out.stdout.contains("changed in the wal"),
+            "a snapshot without the wal: {out:?}"
+        );
+    } else {
+        assert!(out.stderr.contains("results.db"), "{}", out.stderr);
+    }
+    eprintln!("with a -wal file: exit {:?} {}", out.code, out.stderr.trim());
+    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
+    drop(c);
+}
+
 /// `sql` runs read-only statements only: writes are refused with exit 2 and the store unchanged.
 #[test]
 fn sql_refuses_writing_statements() {

@@ -289,6 +289,31 @@ fn json_vec<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).expect("numbers encode")
 }
 
+/// The `-wal` file beside a store.
+fn wal_of(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push("-wal");
+    PathBuf::from(name)
+}
+
+/// An absolute path as the path of a `file:` URI: bytes other than unreserved characters and `/`
+/// percent-encoded (so that `?`, `#` and `%` in a name are not read as URI syntax).
+fn uri_path(path: &Path) -> String {
+    #[cfg(unix)]
+    let bytes = std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()).to_vec();
+    #[cfg(not(unix))]
+    let bytes = path.to_string_lossy().replace('\\', "/").into_bytes();
+    let mut out = String::new();
+    for &b in &bytes {
+        if b.is_ascii_alphanumeric() || b"/-_.~".contains(&b) {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
 fn log10(v: f64) -> Option<f64> {
     (v > 0.0 && v.is_finite()).then(|| v.log10())
 }
@@ -358,11 +383,26 @@ impl Store {
     }
 
     /// Open an existing store for reading only (`status`, `sql`, reports): never writes.
+    ///
+    /// A WAL reader needs the `-shm` file, which SQLite creates beside the store: in a directory
+    /// we may not write (a shared results directory) that fails. The store is then opened as
+    /// immutable, provided that no `-wal` file exists: every commit is then in the main file, so
+    /// the reader sees all of it, and no writer can be at work there without a `-wal`.
     pub fn open_read_only(path: &Path) -> Result<Store> {
-        let store = Self::open_with(
-            path,
-            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-        )?;
+        let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+        let store = match Self::open_with(path, flags) {
+            Err(StoreError::Sqlite {
+                source: rusqlite::Error::SqliteFailure(e, _),
+                ..
+            }) if matches!(
+                e.code,
+                rusqlite::ErrorCode::ReadOnly | rusqlite::ErrorCode::CannotOpen
+            ) && !wal_of(path).exists() =>
+            {
+                Self::open_immutable(path, flags)?
+            }
+            other => other?,
+        };
         store
             .conn
             .busy_timeout(std::time::Duration::from_secs(10))
@@ -372,6 +412,28 @@ impl Store {
             .conn
             .pragma_update(None, "query_only", true)
             .map_err(store.err())?;
+        Ok(store)
+    }
+
+    /// [`Self::open_with`] through a `file:` URI with `immutable=1` (see [`Self::open_read_only`]).
+    fn open_immutable(path: &Path, flags: OpenFlags) -> Result<Store> {
+        let absolute = path.canonicalize().map_err(|e| StoreError::Invalid {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let uri = format!("file:{}?immutable=1", uri_path(&absolute));
+        let conn =
+            Connection::open_with_flags(&uri, flags | OpenFlags::SQLITE_OPEN_URI).map_err(|source| {
+                StoreError::Sqlite {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
+        let store = Store {
+            conn,
+            path: path.to_path_buf(),
+        };
+        schema::check(&store.conn, &store.path)?;
         Ok(store)
     }
 
@@ -1228,4 +1290,19 @@ fn insert_minimum(tx: &rusqlite::Transaction<'_>, m: &MinimumRow) -> rusqlite::R
             .execute(params![m.id])?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uri_paths_encode_what_a_uri_would_read_as_syntax() {
+        assert_eq!(
+            uri_path(Path::new("/data/run 1/a?b#c%d/é.db")),
+            "/data/run%201/a%3Fb%23c%25d/%C3%A9.db"
+        );
+        assert_eq!(uri_path(Path::new("/x/y-z_1.~db")), "/x/y-z_1.~db");
+        assert_eq!(wal_of(Path::new("/x/s.db")), PathBuf::from("/x/s.db-wal"));
+    }
 }
