@@ -1325,6 +1325,53 @@ fn refuses_init_over_an_existing_file_and_commands_on_a_missing_store() {
     );
 }
 
+/// How to run commands that file permissions must stop: directly (an empty prefix) when `blocked`
+/// (they stop this user), else, as root, through setpriv as nobody, after `chown -R nobody` of
+/// `owned` (when given); `None`, with a message, when that is impossible.
+fn unprivileged(test: &str, blocked: bool, owned: Option<&Path>) -> Option<Vec<String>> {
+    if blocked {
+        return Some(Vec::new());
+    }
+    let probe = run_program(
+        "setpriv",
+        &[
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            BIN,
+            "--version",
+        ],
+    );
+    let chown = owned.map(|d| run_program("chown", &["-R", "65534:65534", s(d)]));
+    if probe.code != Some(0) || chown.as_ref().is_some_and(|c| c.code != Some(0)) {
+        eprintln!(
+            "SKIPPED {test}: running as root (permissions do not stop it) and cannot run as nobody \
+             via setpriv: {}{}",
+            probe.stderr,
+            chown.map(|c| c.stderr).unwrap_or_default()
+        );
+        return None;
+    }
+    eprintln!("{test}: running as root, so the commands run as nobody");
+    Some(
+        ["--reuid=65534", "--regid=65534", "--clear-groups", BIN]
+            .iter()
+            .map(|a| a.to_string())
+            .collect(),
+    )
+}
+
+/// `hydra-batch args` behind `prefix` (see [`unprivileged`]).
+fn hb_as(prefix: &[String], args: &[&str]) -> Out {
+    if prefix.is_empty() {
+        hb(args)
+    } else {
+        let mut all: Vec<&str> = prefix.iter().map(String::as_str).collect();
+        all.extend_from_slice(args);
+        run_program("setpriv", &all)
+    }
+}
+
 /// `run` on a store file without write permission: exit 1 (an I/O failure), says why, changes
 /// nothing. Tests run as root here, where chmod does not stop writes: the command then runs as
 /// `nobody` through setpriv, or the test is skipped with a message.
@@ -1337,45 +1384,15 @@ fn refuses_to_run_a_read_only_store() {
     let db = init_store(&sub, &data("tiny.json"), "ro.db");
     std::fs::set_permissions(&db, std::fs::Permissions::from_mode(0o444)).unwrap();
     let blocked = std::fs::OpenOptions::new().append(true).open(&db).is_err();
-    let mut prefix: Vec<String> = Vec::new();
-    if !blocked {
-        // Root. Run the command as nobody, who owns the directory and the 0444 file.
-        let probe = run_program(
-            "setpriv",
-            &[
-                "--reuid=65534",
-                "--regid=65534",
-                "--clear-groups",
-                BIN,
-                "--version",
-            ],
-        );
-        let chown = run_program("chown", &["-R", "65534:65534", s(&sub)]);
-        if probe.code != Some(0) || chown.code != Some(0) {
-            eprintln!(
-                "SKIPPED refuses_to_run_a_read_only_store: running as root (chmod 444 does not stop \
-                 writes) and cannot run as nobody via setpriv: {}{}",
-                probe.stderr, chown.stderr
-            );
-            return;
-        }
+    // As root, nobody owns the directory and the 0444 file.
+    let Some(prefix) = unprivileged("refuses_to_run_a_read_only_store", blocked, Some(&sub)) else {
+        return;
+    };
+    if !prefix.is_empty() {
         std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-        prefix = ["--reuid=65534", "--regid=65534", "--clear-groups", BIN]
-            .iter()
-            .map(|a| a.to_string())
-            .collect();
-        eprintln!("refuses_to_run_a_read_only_store: running as root, so the command runs as nobody");
     }
     let before = fingerprint(&db);
-    let as_user = |args: &[&str]| -> Out {
-        if prefix.is_empty() {
-            hb(args)
-        } else {
-            let mut all: Vec<&str> = prefix.iter().map(String::as_str).collect();
-            all.extend_from_slice(args);
-            run_program("setpriv", &all)
-        }
-    };
+    let as_user = |args: &[&str]| hb_as(&prefix, args);
     for command in ["run", "resume"] {
         let out = as_user(&[command, "--db", s(&db), "--quiet"]);
         assert_eq!(out.code, Some(1), "{command} on a read-only store: {out:?}");
@@ -1419,43 +1436,15 @@ fn reads_a_store_in_a_directory_it_may_not_write() {
     std::fs::create_dir(&mine).unwrap();
     std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o555)).unwrap();
     let blocked = std::fs::write(shared.join("probe"), b"").is_err();
-    let mut prefix: Vec<String> = Vec::new();
-    if !blocked {
-        // Root. `shared` stays root's (0555); nobody gets a directory of its own for outputs.
-        let probe = run_program(
-            "setpriv",
-            &[
-                "--reuid=65534",
-                "--regid=65534",
-                "--clear-groups",
-                BIN,
-                "--version",
-            ],
-        );
-        let chown = run_program("chown", &["65534:65534", s(&mine)]);
-        if probe.code != Some(0) || chown.code != Some(0) {
-            eprintln!(
-                "SKIPPED reads_a_store_in_a_directory_it_may_not_write: running as root and cannot \
-                 run as nobody via setpriv: {}{}",
-                probe.stderr, chown.stderr
-            );
-            return;
-        }
-        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-        prefix = ["--reuid=65534", "--regid=65534", "--clear-groups", BIN]
-            .iter()
-            .map(|a| a.to_string())
-            .collect();
-    }
-    let as_user = |args: &[&str]| -> Out {
-        if prefix.is_empty() {
-            hb(args)
-        } else {
-            let mut all: Vec<&str> = prefix.iter().map(String::as_str).collect();
-            all.extend_from_slice(args);
-            run_program("setpriv", &all)
-        }
+    // As root, `shared` stays root's (0555); nobody gets a directory of its own for outputs.
+    let test = "reads_a_store_in_a_directory_it_may_not_write";
+    let Some(prefix) = unprivileged(test, blocked, Some(&mine)) else {
+        return;
     };
+    if !prefix.is_empty() {
+        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let as_user = |args: &[&str]| hb_as(&prefix, args);
     let before = fingerprint(&db);
     let files = listing(&shared);
     let out = as_user(&["status", "--db", s(&db)]);

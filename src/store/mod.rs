@@ -422,19 +422,7 @@ impl Store {
             message: e.to_string(),
         })?;
         let uri = format!("file:{}?immutable=1", uri_path(&absolute));
-        let conn =
-            Connection::open_with_flags(&uri, flags | OpenFlags::SQLITE_OPEN_URI).map_err(|source| {
-                StoreError::Sqlite {
-                    path: path.to_path_buf(),
-                    source,
-                }
-            })?;
-        let store = Store {
-            conn,
-            path: path.to_path_buf(),
-        };
-        schema::check(&store.conn, &store.path)?;
-        Ok(store)
+        Self::connect(path, &uri, flags | OpenFlags::SQLITE_OPEN_URI)
     }
 
     fn open_with(path: &Path, flags: OpenFlags) -> Result<Store> {
@@ -447,7 +435,13 @@ impl Store {
                 "it is a directory".into(),
             ));
         }
-        let conn = Connection::open_with_flags(path, flags).map_err(|source| StoreError::Sqlite {
+        Self::connect(path, path, flags)
+    }
+
+    /// Open `target` (the store's path, or a URI naming it) as the store at `path`, and check
+    /// that it is ours.
+    fn connect(path: &Path, target: impl AsRef<Path>, flags: OpenFlags) -> Result<Store> {
+        let conn = Connection::open_with_flags(target, flags).map_err(|source| StoreError::Sqlite {
             path: path.to_path_buf(),
             source,
         })?;
