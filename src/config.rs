@@ -1,9 +1,9 @@
 //! Configuration files: `{"coords": [x0, y0, x1, y1, ...]}` with optional `"radii"` and
 //! `"box": [lx, ly]`, validated before any numerics sees them.
 //!
-//! Outputs of `minimize` and `saddles` are configuration files too (extra keys are ignored), and a
-//! path may end in `#/json/pointer` to pick a nested configuration, such as
-//! `out.json#/saddles/0/far_minimum`.
+//! Outputs of `minimize` and `saddles` are configuration files too (extra keys are ignored, near
+//! misses of the three are refused), and a path may end in `#/json/pointer` to pick a nested
+//! configuration, such as `out.json#/saddles/0/far_minimum`.
 
 use crate::model::{HertzDisks, Landscape, StateError, SystemError};
 use std::path::Path;
@@ -86,6 +86,18 @@ pub fn parse(text: &str, path: &str, pointer: Option<&str>) -> Result<Configurat
     if !value.is_object() {
         return Err(shape("expected a JSON object with a \"coords\" array".into()));
     }
+    // Other keys are ignored (outputs carry energies and labels), so a misspelt `radii` or `box`
+    // would silently give the paper's system: a key close to a known one is refused.
+    if let Some(object) = value.as_object() {
+        for key in object.keys() {
+            if let Some(known) = misspelt(key) {
+                return Err(shape(format!(
+                    "unknown key {key:?}: did you mean {known:?}? (keys other than coords, radii \
+                     and box are ignored)"
+                )));
+            }
+        }
+    }
     if let Some(coords) = value.get("coords").and_then(|c| c.as_array()) {
         if let Some(k) = coords.iter().position(|v| !v.is_number()) {
             return Err(shape(format!(
@@ -129,4 +141,110 @@ pub fn parse(text: &str, path: &str, pointer: Option<&str>) -> Result<Configurat
         disks,
         coords: file.coords,
     })
+}
+
+/// The key of a configuration that `key` is a near miss of (the same but for case, or at most 2
+/// edits away), if any.
+fn misspelt(key: &str) -> Option<&'static str> {
+    const KNOWN: [&str; 3] = ["coords", "radii", "box"];
+    if KNOWN.contains(&key) {
+        return None;
+    }
+    let lower = key.to_lowercase();
+    KNOWN
+        .into_iter()
+        .find(|known| lower == *known || edit_distance(&lower, known) <= 2)
+}
+
+/// Levenshtein distance between `a` and `b` (by characters).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substitute = diagonal + usize::from(ca != cb);
+            diagonal = row[j + 1];
+            row[j + 1] = substitute.min(row[j] + 1).min(diagonal + 1);
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn near_misses_of_the_keys_are_caught_and_output_keys_are_not() {
+        assert_eq!(edit_distance("radius", "radii"), 2);
+        assert_eq!(edit_distance("", "box"), 3);
+        assert_eq!(edit_distance("coords", "coords"), 0);
+        for (key, known) in [
+            ("radius", "radii"),
+            ("coord", "coords"),
+            ("Box", "box"),
+            ("RADII", "radii"),
+            ("boxes", "box"),
+            ("cords", "coords"),
+        ] {
+            assert_eq!(misspelt(key), Some(known), "{key}");
+        }
+        // Every key that `minimize` and `saddles` write (src/cli/oneshot.rs).
+        for key in [
+            "attempts",
+            "barrier_backward",
+            "barrier_forward",
+            "box",
+            "contacts",
+            "converged",
+            "coords",
+            "descent_force_evals",
+            "descent_iterations",
+            "descent_seconds",
+            "duplicate_of_string",
+            "energy",
+            "far_is_start",
+            "far_minimum",
+            "force_evals",
+            "found_by_strings",
+            "hessian_evals",
+            "id",
+            "index",
+            "index_reference",
+            "iterations",
+            "kick_disk",
+            "kick_theta",
+            "label",
+            "lowest_eigenvalues",
+            "max_force",
+            "method",
+            "min_nonrattler_eigenvalue",
+            "near_is_start",
+            "near_minimum_energy",
+            "negative_eigenvalue",
+            "one_transition_cuts",
+            "outcome",
+            "outcome_counts",
+            "pair_contacts",
+            "params",
+            "path",
+            "path_energies",
+            "radii",
+            "rattlers",
+            "saddle",
+            "saddle_energy",
+            "saddles",
+            "seconds",
+            "seed",
+            "start",
+            "string",
+            "strings",
+            "truncations",
+            "wall_contacts",
+        ] {
+            assert_eq!(misspelt(key), None, "{key}");
+        }
+    }
 }

@@ -895,6 +895,10 @@ fn bad_input_table() {
         "strr.json",
         obj(serde_json::json!({ "coords": c, "radii": "big" })),
     );
+    let misspelt = write(
+        "radius.json",
+        obj(serde_json::json!({ "coords": c, "radius": radii })),
+    );
     let zero_box = write(
         "box0.json",
         obj(serde_json::json!({ "coords": c, "box": [0.0, 1.0] })),
@@ -934,6 +938,11 @@ fn bad_input_table() {
         ("radii count", &few_radii, "system of 18 disks needs 36"),
         ("radii not an array", &str_radii, "invalid type"),
         ("zero box side", &zero_box, "box side lx"),
+        (
+            "misspelt radii",
+            &misspelt,
+            "unknown key \"radius\": did you mean \"radii\"?",
+        ),
         (
             "JSON pointer to nothing",
             &bad_pointer,

@@ -1372,7 +1372,7 @@ fn hb_as(prefix: &[String], args: &[&str]) -> Out {
     }
 }
 
-/// `run` on a store file without write permission: exit 1 (an I/O failure), says why, changes
+/// `run` on a store file without write permission: exit 2 (bad input), says why, changes
 /// nothing. Tests run as root here, where chmod does not stop writes: the command then runs as
 /// `nobody` through setpriv, or the test is skipped with a message.
 #[test]
@@ -1395,9 +1395,9 @@ fn refuses_to_run_a_read_only_store() {
     let as_user = |args: &[&str]| hb_as(&prefix, args);
     for command in ["run", "resume"] {
         let out = as_user(&[command, "--db", s(&db), "--quiet"]);
-        assert_eq!(out.code, Some(1), "{command} on a read-only store: {out:?}");
+        assert_eq!(out.code, Some(2), "{command} on a read-only store: {out:?}");
         assert!(
-            out.stderr.contains("attempt to write a readonly database"),
+            out.stderr.contains("the store is read-only for this user"),
             "{}",
             out.stderr
         );

@@ -69,6 +69,7 @@ fn store_error(e: StoreError) -> CliError {
         | StoreError::Exists(_)
         | StoreError::NotOurs(..)
         | StoreError::NoDirectory(..)
+        | StoreError::ReadOnly(_)
         | StoreError::Newer { .. } => CliError::Usage(e.to_string()),
         StoreError::Leased { .. } => CliError::Busy(e.to_string()),
         other => CliError::Failure(other.into()),

@@ -24,6 +24,8 @@ pub enum StoreError {
     NotOurs(PathBuf, String),
     #[error("{0}: cannot create a store there: no directory {1} (create it first)")]
     NoDirectory(PathBuf, PathBuf),
+    #[error("{0}: the store is read-only for this user; run and resume write to it (status, sql, report and export only read)")]
+    ReadOnly(PathBuf),
     #[error("{path}: store schema version {found} is newer than this program supports ({supported}); use a newer hydra-batch")]
     Newer {
         path: PathBuf,
@@ -63,6 +65,7 @@ impl StoreError {
             StoreError::Missing(_) => StoreError::Missing(to),
             StoreError::Exists(_) => StoreError::Exists(to),
             StoreError::NotOurs(_, m) => StoreError::NotOurs(to, m),
+            StoreError::ReadOnly(_) => StoreError::ReadOnly(to),
             StoreError::Newer { found, supported, .. } => StoreError::Newer {
                 path: to,
                 found,
@@ -371,12 +374,20 @@ impl Store {
         Ok(store)
     }
 
-    /// Open an existing store for writing, migrating it to this program's schema.
+    /// Open an existing store for writing, migrating it to this program's schema; refused when
+    /// the file may not be written (SQLite would open it read-only and fail at the first write).
     pub fn open(path: &Path) -> Result<Store> {
         let mut store = Self::open_with(
             path,
             OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )?;
+        if store
+            .conn
+            .is_readonly(rusqlite::DatabaseName::Main)
+            .map_err(store.err())?
+        {
+            return Err(StoreError::ReadOnly(path.to_path_buf()));
+        }
         store.configure()?;
         schema::migrate(&mut store.conn, &store.path, false)?;
         Ok(store)
