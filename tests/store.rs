@@ -1074,11 +1074,17 @@ fn migrations() {
     let out = ok(&["status", "--db", s(&old)]);
     assert!(out.stdout.contains("explored 0 of 3"), "{}", out.stdout);
     ok(&["status", "--db", s(&old), "--json"]);
-    refused(
+    let out = refused(
         &["sql", "--db", s(&old), "SELECT * FROM barriers"],
         2,
         "no such table: barriers",
         &[&old],
+    );
+    assert!(
+        out.stderr
+            .contains("this store has schema version 1, older than this program's 3"),
+        "{}",
+        out.stderr
     );
     assert!(
         fingerprint(&old) == before,

@@ -1010,6 +1010,14 @@ impl Store {
         rows.collect::<std::result::Result<_, _>>().map_err(self.err())
     }
 
+    /// The store's schema version (`PRAGMA user_version`; older than [`SCHEMA_VERSION`] until a
+    /// writing command migrates it).
+    pub fn schema_version(&self) -> Result<i64> {
+        self.conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(self.err())
+    }
+
     /// Run a read-only query: column names and rows. Statements that write are refused.
     pub fn query(&self, sql: &str) -> Result<(Vec<String>, Vec<Vec<Cell>>)> {
         let invalid = |message: &str| StoreError::Invalid {
