@@ -143,17 +143,22 @@ pub fn parse(text: &str, path: &str, pointer: Option<&str>) -> Result<Configurat
     })
 }
 
-/// The key of a configuration that `key` is a near miss of (the same but for case, or at most 2
-/// edits away), if any.
+/// The key of a configuration that `key` is a near miss of, if any: the same but for case, one
+/// edit away, starting with it (`box_size`), or, for the longer `coords` and `radii`, starting
+/// with the same four letters (`radius`, `coordinates`). Short unrelated keys (`job`, `max`,
+/// `ratio`) are not near misses.
 fn misspelt(key: &str) -> Option<&'static str> {
     const KNOWN: [&str; 3] = ["coords", "radii", "box"];
     if KNOWN.contains(&key) {
         return None;
     }
     let lower = key.to_lowercase();
-    KNOWN
-        .into_iter()
-        .find(|known| lower == *known || edit_distance(&lower, known) <= 2)
+    KNOWN.into_iter().find(|known| {
+        lower == *known
+            || edit_distance(&lower, known) <= 1
+            || lower.starts_with(known)
+            || (known.len() >= 5 && lower.get(..4) == known.get(..4))
+    })
 }
 
 /// Levenshtein distance between `a` and `b` (by characters).
@@ -183,13 +188,24 @@ mod tests {
         assert_eq!(edit_distance("coords", "coords"), 0);
         for (key, known) in [
             ("radius", "radii"),
+            ("radi", "radii"),
             ("coord", "coords"),
+            ("cords", "coords"),
+            ("coordinates", "coords"),
             ("Box", "box"),
             ("RADII", "radii"),
             ("boxes", "box"),
-            ("cords", "coords"),
+            ("box_size", "box"),
+            ("bx", "box"),
         ] {
             assert_eq!(misspelt(key), Some(known), "{key}");
+        }
+        // Short or unrelated keys a user may add.
+        for key in [
+            "x", "lx", "ly", "dx", "to", "max", "pos", "top", "job", "tol", "idx", "ratio", "words",
+            "colors", "rad",
+        ] {
+            assert_eq!(misspelt(key), None, "{key}");
         }
         // Every key that `minimize` and `saddles` write (src/cli/oneshot.rs).
         for key in [

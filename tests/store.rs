@@ -1311,7 +1311,7 @@ fn refuses_init_over_an_existing_file_and_commands_on_a_missing_store() {
     refused(
         &["init", "--job", s(&tiny), "--db", s(&nowhere)],
         2,
-        "no directory",
+        "no-such-dir is not an existing directory (create it first)",
         &[],
     );
     assert!(!dir.path().join("no-such-dir").exists());
@@ -1403,7 +1403,8 @@ fn refuses_to_run_a_read_only_store() {
         let out = as_user(&[command, "--db", s(&db), "--quiet"]);
         assert_eq!(out.code, Some(2), "{command} on a read-only store: {out:?}");
         assert!(
-            out.stderr.contains("the store is read-only for this user"),
+            out.stderr
+                .contains("the store or its directory is read-only for this user"),
             "{}",
             out.stderr
         );
@@ -1483,27 +1484,50 @@ fn reads_a_store_in_a_directory_it_may_not_write() {
     assert_eq!(out.code, Some(0), "export: {out:?}");
     assert!(fingerprint(&db) == before, "a read changed the store");
     assert_eq!(listing(&shared), files, "files appeared beside the store");
-    // A commit that is only in the -wal file (a connection that never checkpointed): it is read,
-    // or the store is refused; never a snapshot without it.
+    // Writing commands are refused, naming the cause.
+    for command in ["run", "resume"] {
+        let out = as_user(&[command, "--db", s(&db), "--quiet"]);
+        assert_eq!(out.code, Some(2), "{command}: {out:?}");
+        assert!(
+            out.stderr
+                .contains("the store or its directory is read-only for this user"),
+            "{}",
+            out.stderr
+        );
+    }
+    assert!(fingerprint(&db) == before && listing(&shared) == files);
+    // A store copied with a -wal file that holds a commit the main file lacks, and no -shm (as
+    // after a crash, or a copy of a store in use): refused, directly and through a symbolic link,
+    // never read as the main file alone.
     std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let copied = dir.path().join("copied");
+    std::fs::create_dir(&copied).unwrap();
     let c = Connection::open(&db).unwrap();
     c.pragma_update(None, "wal_autocheckpoint", 0).unwrap();
     c.execute("UPDATE job SET name = 'changed in the wal'", [])
         .unwrap();
-    assert!(shared.join("results.db-wal").metadata().unwrap().len() > 0);
-    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o555)).unwrap();
-    let out = as_user(&["sql", "--db", s(&db), "--format", "csv", "SELECT name FROM job"]);
-    if out.code == Some(0) {
-        assert!(
-            out.stdout.contains("changed in the wal"),
-            "a snapshot without the wal: {out:?}"
-        );
-    } else {
-        assert!(out.stderr.contains("results.db"), "{}", out.stderr);
+    for suffix in ["", "-wal"] {
+        let name = format!("results.db{suffix}");
+        std::fs::copy(shared.join(&name), copied.join(&name)).unwrap();
     }
-    eprintln!("with a -wal file: exit {:?} {}", out.code, out.stderr.trim());
-    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
     drop(c);
+    assert!(copied.join("results.db-wal").metadata().unwrap().len() > 0);
+    let link = mine.join("link.db");
+    std::os::unix::fs::symlink(copied.join("results.db"), &link).unwrap();
+    std::fs::set_permissions(&copied, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let stored = copied.join("results.db");
+    let copy_before = fingerprint(&stored);
+    for store in [&stored, &link] {
+        let out = as_user(&["sql", "--db", s(store), "--format", "csv", "SELECT name FROM job"]);
+        assert_ne!(out.code, Some(0), "read without the -wal file's commit: {out:?}");
+        assert!(
+            out.stderr.contains(s(store)) && !out.stderr.contains("immutable"),
+            "{}",
+            out.stderr
+        );
+    }
+    assert!(fingerprint(&stored) == copy_before);
+    std::fs::set_permissions(&copied, std::fs::Permissions::from_mode(0o755)).unwrap();
 }
 
 /// `sql` runs read-only statements only: writes are refused with exit 2 and the store unchanged.

@@ -54,7 +54,7 @@ impl CliError {
 )]
 pub struct Cli {
     /// Log level (logs go to stderr).
-    #[arg(long, global = true, value_enum, default_value_t = LogLevel::Warn)]
+    #[arg(long, global = true, value_enum, ignore_case = true, default_value_t = LogLevel::Warn)]
     pub log: LogLevel,
     #[command(subcommand)]
     pub command: Command,

@@ -22,9 +22,9 @@ pub enum StoreError {
     Exists(PathBuf),
     #[error("{0}: not a hydra-batch store ({1})")]
     NotOurs(PathBuf, String),
-    #[error("{0}: cannot create a store there: no directory {1} (create it first)")]
+    #[error("{0}: cannot create a store there: {1} is not an existing directory (create it first)")]
     NoDirectory(PathBuf, PathBuf),
-    #[error("{0}: the store is read-only for this user; run and resume write to it (status, sql, report and export only read)")]
+    #[error("{0}: the store or its directory is read-only for this user; run and resume write to it (status, sql, report and export only read)")]
     ReadOnly(PathBuf),
     #[error("{path}: store schema version {found} is newer than this program supports ({supported}); use a newer hydra-batch")]
     Newer {
@@ -292,6 +292,19 @@ fn json_vec<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).expect("numbers encode")
 }
 
+/// SQLite's failure when it may not write the store or create a file beside it.
+fn write_refused(e: &StoreError) -> bool {
+    matches!(e, StoreError::Sqlite {
+        source: rusqlite::Error::SqliteFailure(f, _),
+        ..
+    } if matches!(f.code, rusqlite::ErrorCode::ReadOnly | rusqlite::ErrorCode::CannotOpen))
+}
+
+/// Whether this user may read the file at all (if not, SQLite's own error says so).
+fn readable(path: &Path) -> bool {
+    std::fs::File::open(path).is_ok()
+}
+
 /// The `-wal` file beside a store.
 fn wal_of(path: &Path) -> PathBuf {
     let mut name = path.as_os_str().to_owned();
@@ -377,10 +390,15 @@ impl Store {
     /// Open an existing store for writing, migrating it to this program's schema; refused when
     /// the file may not be written (SQLite would open it read-only and fail at the first write).
     pub fn open(path: &Path) -> Result<Store> {
-        let mut store = Self::open_with(
-            path,
-            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-        )?;
+        let flags = OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+        // In a directory this user may not write, SQLite cannot create the -shm file and fails
+        // at the first read; a file it may read but not write, it opens read-only.
+        let mut store = match Self::open_with(path, flags) {
+            Err(e) if write_refused(&e) && readable(path) => {
+                return Err(StoreError::ReadOnly(path.to_path_buf()))
+            }
+            other => other?,
+        };
         if store
             .conn
             .is_readonly(rusqlite::DatabaseName::Main)
@@ -397,20 +415,21 @@ impl Store {
     ///
     /// A WAL reader needs the `-shm` file, which SQLite creates beside the store: in a directory
     /// we may not write (a shared results directory) that fails. The store is then opened as
-    /// immutable, provided that no `-wal` file exists: every commit is then in the main file, so
-    /// the reader sees all of it, and no writer can be at work there without a `-wal`.
+    /// immutable, provided that no `-wal` file is beside the file (through symbolic links): every
+    /// commit is then in the main file, so the reader sees all of it. (Such a reader takes no
+    /// locks: a run started meanwhile by a user who may write there could change pages under it.)
     pub fn open_read_only(path: &Path) -> Result<Store> {
         let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX;
         let store = match Self::open_with(path, flags) {
-            Err(StoreError::Sqlite {
-                source: rusqlite::Error::SqliteFailure(e, _),
-                ..
-            }) if matches!(
-                e.code,
-                rusqlite::ErrorCode::ReadOnly | rusqlite::ErrorCode::CannotOpen
-            ) && !wal_of(path).exists() =>
-            {
-                Self::open_immutable(path, flags)?
+            Err(e) if write_refused(&e) && readable(path) => {
+                // The -wal file is beside the file itself, not beside a symbolic link to it. If
+                // the immutable open fails too, the first error is the one to report.
+                match path.canonicalize() {
+                    Ok(file) if !wal_of(&file).exists() => {
+                        Self::open_immutable(path, &file, flags).map_err(|_| e)?
+                    }
+                    _ => return Err(e),
+                }
             }
             other => other?,
         };
@@ -427,12 +446,9 @@ impl Store {
     }
 
     /// [`Self::open_with`] through a `file:` URI with `immutable=1` (see [`Self::open_read_only`]).
-    fn open_immutable(path: &Path, flags: OpenFlags) -> Result<Store> {
-        let absolute = path.canonicalize().map_err(|e| StoreError::Invalid {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let uri = format!("file:{}?immutable=1", uri_path(&absolute));
+    /// `file` is `path` made absolute, with symbolic links resolved.
+    fn open_immutable(path: &Path, file: &Path, flags: OpenFlags) -> Result<Store> {
+        let uri = format!("file:{}?immutable=1", uri_path(file));
         Self::connect(path, &uri, flags | OpenFlags::SQLITE_OPEN_URI)
     }
 
