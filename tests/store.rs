@@ -1378,6 +1378,20 @@ fn hb_as(prefix: &[String], args: &[&str]) -> Out {
     }
 }
 
+/// `run` and `resume` (behind `prefix`, see [`unprivileged`]) refuse `db` as read-only: exit 2.
+fn refuses_to_write(prefix: &[String], db: &Path) {
+    for command in ["run", "resume"] {
+        let out = hb_as(prefix, &[command, "--db", s(db), "--quiet"]);
+        assert_eq!(out.code, Some(2), "{command} on a read-only store: {out:?}");
+        assert!(
+            out.stderr
+                .contains("the store or its directory is read-only for this user"),
+            "{}",
+            out.stderr
+        );
+    }
+}
+
 /// `run` on a store file without write permission: exit 2 (bad input), says why, changes
 /// nothing. Tests run as root here, where chmod does not stop writes: the command then runs as
 /// `nobody` through setpriv, or the test is skipped with a message.
@@ -1399,17 +1413,11 @@ fn refuses_to_run_a_read_only_store() {
     }
     let before = fingerprint(&db);
     let as_user = |args: &[&str]| hb_as(&prefix, args);
-    for command in ["run", "resume"] {
-        let out = as_user(&[command, "--db", s(&db), "--quiet"]);
-        assert_eq!(out.code, Some(2), "{command} on a read-only store: {out:?}");
-        assert!(
-            out.stderr
-                .contains("the store or its directory is read-only for this user"),
-            "{}",
-            out.stderr
-        );
-        assert!(fingerprint(&db) == before, "{command} changed a read-only store");
-    }
+    refuses_to_write(&prefix, &db);
+    assert!(
+        fingerprint(&db) == before,
+        "run or resume changed a read-only store"
+    );
     // Reading works.
     let out = as_user(&["status", "--db", s(&db)]);
     assert_eq!(out.code, Some(0), "status on a read-only store: {out:?}");
@@ -1485,16 +1493,7 @@ fn reads_a_store_in_a_directory_it_may_not_write() {
     assert!(fingerprint(&db) == before, "a read changed the store");
     assert_eq!(listing(&shared), files, "files appeared beside the store");
     // Writing commands are refused, naming the cause.
-    for command in ["run", "resume"] {
-        let out = as_user(&[command, "--db", s(&db), "--quiet"]);
-        assert_eq!(out.code, Some(2), "{command}: {out:?}");
-        assert!(
-            out.stderr
-                .contains("the store or its directory is read-only for this user"),
-            "{}",
-            out.stderr
-        );
-    }
+    refuses_to_write(&prefix, &db);
     assert!(fingerprint(&db) == before && listing(&shared) == files);
     // A store copied with a -wal file that holds a commit the main file lacks, and no -shm (as
     // after a crash, or a copy of a store in use): refused, directly and through a symbolic link,
