@@ -252,7 +252,10 @@ fn report_over_several_stores_has_per_store_figures() {
     let db = store();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("two");
-    let r = hydra(&["report", "--db", s(db), "--db", s(db), "--out", s(&out)]);
+    // A copy: one store given twice is refused.
+    let copy = dir.path().join("copy.db");
+    std::fs::copy(db, &copy).unwrap();
+    let r = hydra(&["report", "--db", s(db), "--db", s(&copy), "--out", s(&out)]);
     assert_eq!(r.code, Some(0), "report: {}", r.stderr);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -448,6 +451,15 @@ fn report_and_export_refuse_a_missing_or_foreign_store() {
     assert_eq!(r.code, Some(2), "an unknown format is a usage error");
     let r = hydra(&["report", "--out", s(&out)]);
     assert_eq!(r.code, Some(2), "--db is required");
+    // One store twice, by the same name or through a symbolic link: exit 2, nothing written.
+    let link = dir.path().join("link.db");
+    std::os::unix::fs::symlink(store(), &link).unwrap();
+    for other in [store().to_path_buf(), link] {
+        let r = hydra(&["report", "--db", s(store()), "--db", s(&other), "--out", s(&out)]);
+        assert_eq!(r.code, Some(2), "{}", r.stderr);
+        assert!(r.stderr.contains("are the same store"), "{}", r.stderr);
+        assert!(!out.exists());
+    }
 }
 
 #[test]

@@ -35,6 +35,8 @@ pub enum ReportError {
     Store(#[from] StoreError),
     #[error("no store given (use --db FILE, once per store)")]
     NoStores,
+    #[error("{0} and {1} are the same store; give each store once")]
+    SameStore(PathBuf, PathBuf),
     #[error("{0}: not empty and not a previous report (it has no hydra-batch summary.json); choose another --out or empty it")]
     OutNotEmpty(PathBuf),
     #[error("{0}: exists and is not a directory")]
@@ -69,6 +71,7 @@ impl ReportError {
                 StoreError::Missing(_) | StoreError::NotOurs(..) | StoreError::Newer { .. }
             ),
             ReportError::NoStores
+            | ReportError::SameStore(..)
             | ReportError::OutNotEmpty(_)
             | ReportError::OutNotDirectory(_)
             | ReportError::OutExists(..)
@@ -323,12 +326,23 @@ impl Network {
     }
 }
 
-/// Open every store; at least one.
+/// Open every store; at least one, each once (a store compared with itself, under the same or
+/// another name, is a mistake).
 pub fn open_all(paths: &[PathBuf]) -> Result<Vec<Network>> {
     if paths.is_empty() {
         return Err(ReportError::NoStores);
     }
-    paths.iter().map(|p| Network::open(p)).collect()
+    let nets = paths
+        .iter()
+        .map(|p| Network::open(p))
+        .collect::<Result<Vec<_>>>()?;
+    let files: Vec<Option<PathBuf>> = paths.iter().map(|p| p.canonicalize().ok()).collect();
+    for (j, b) in files.iter().enumerate() {
+        if let Some(i) = files[..j].iter().position(|a| a.is_some() && a == b) {
+            return Err(ReportError::SameStore(paths[i].clone(), paths[j].clone()));
+        }
+    }
+    Ok(nets)
 }
 
 /// Force evaluations of one store, by where they were spent.
