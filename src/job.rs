@@ -161,15 +161,29 @@ fn positive(path: &str, name: &str, v: f64) -> Result<(), JobError> {
 
 /// The parameters of `method` with a job file's `params` object laid over them: keys that the
 /// parameters do not have are refused, objects are merged key by key, anything else replaces
-/// the default; `path` names the source in messages. The job file's rule, also for the
-/// benchmarks and examples that take parameters from the environment.
+/// the default, but for `params.method`, which must stay `method`; `path` names the source in
+/// messages. The job file's rule, also for the benchmarks and examples that take parameters from
+/// the environment.
 pub fn method_params(method: Method, over: Option<&Value>, path: &str) -> Result<SearchParams, JobError> {
     let mut params = serde_json::to_value(SearchParams::for_method(method)).expect("params encode");
     if let Some(over) = over {
         overlay(&mut params, over, "params", path)?;
     }
-    serde_path_to_error::deserialize(&params)
-        .map_err(|e| field(path, format!("params.{}", e.path()), e.into_inner().to_string()))
+    let params: SearchParams = serde_path_to_error::deserialize(&params)
+        .map_err(|e| field(path, format!("params.{}", e.path()), e.into_inner().to_string()))?;
+    if params.method != method {
+        let name = |m: Method| serde_json::to_string(&m).expect("a method encodes");
+        return Err(field(
+            path,
+            "params.method",
+            format!(
+                "{} differs from the job's `method` {}; the method is chosen by the top-level `method`",
+                name(params.method),
+                name(method)
+            ),
+        ));
+    }
+    Ok(params)
 }
 
 impl Job {
@@ -202,17 +216,6 @@ impl Job {
             )
         })?;
         let params = method_params(file.method, file.params.as_ref(), path)?;
-        if params.method != file.method {
-            return Err(field(
-                path,
-                "params.method",
-                format!(
-                    "{} differs from the job's `method` {}; the method is chosen by the top-level `method`",
-                    serde_json::to_string(&params.method).expect("a method encodes"),
-                    serde_json::to_string(&file.method).expect("a method encodes")
-                ),
-            ));
-        }
         let job = Job {
             name: file.name,
             description: file.description,
@@ -228,10 +231,7 @@ impl Job {
             random_minima: file.random_minima,
             strings_per_minimum: file.strings_per_minimum,
             method: file.method,
-            params: SearchParams {
-                method: file.method,
-                ..params
-            },
+            params,
         };
         job.validate(path)?;
         Ok(job)

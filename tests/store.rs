@@ -1333,38 +1333,30 @@ fn refuses_init_over_an_existing_file_and_commands_on_a_missing_store() {
 
 /// How to run commands that file permissions must stop: directly (an empty prefix) when `blocked`
 /// (they stop this user), else, as root, through setpriv as nobody, after `chown -R nobody` of
-/// `owned` (when given); `None`, with a message, when that is impossible.
-fn unprivileged(test: &str, blocked: bool, owned: Option<&Path>) -> Option<Vec<String>> {
+/// `owned` and opening the test's temporary directory `tmp` (0700) to others; `None`, with a
+/// message, when that is impossible.
+fn unprivileged(test: &str, blocked: bool, owned: &Path, tmp: &Path) -> Option<Vec<String>> {
+    use std::os::unix::fs::PermissionsExt;
     if blocked {
         return Some(Vec::new());
     }
-    let probe = run_program(
-        "setpriv",
-        &[
-            "--reuid=65534",
-            "--regid=65534",
-            "--clear-groups",
-            BIN,
-            "--version",
-        ],
-    );
-    let chown = owned.map(|d| run_program("chown", &["-R", "65534:65534", s(d)]));
-    if probe.code != Some(0) || chown.as_ref().is_some_and(|c| c.code != Some(0)) {
+    let prefix: Vec<String> = ["--reuid=65534", "--regid=65534", "--clear-groups", BIN]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    let probe = hb_as(&prefix, &["--version"]);
+    let chown = run_program("chown", &["-R", "65534:65534", s(owned)]);
+    if probe.code != Some(0) || chown.code != Some(0) {
         eprintln!(
             "SKIPPED {test}: running as root (permissions do not stop it) and cannot run as nobody \
              via setpriv: {}{}",
-            probe.stderr,
-            chown.map(|c| c.stderr).unwrap_or_default()
+            probe.stderr, chown.stderr
         );
         return None;
     }
+    std::fs::set_permissions(tmp, std::fs::Permissions::from_mode(0o755)).unwrap();
     eprintln!("{test}: running as root, so the commands run as nobody");
-    Some(
-        ["--reuid=65534", "--regid=65534", "--clear-groups", BIN]
-            .iter()
-            .map(|a| a.to_string())
-            .collect(),
-    )
+    Some(prefix)
 }
 
 /// `hydra-batch args` behind `prefix` (see [`unprivileged`]).
@@ -1405,12 +1397,10 @@ fn refuses_to_run_a_read_only_store() {
     std::fs::set_permissions(&db, std::fs::Permissions::from_mode(0o444)).unwrap();
     let blocked = std::fs::OpenOptions::new().append(true).open(&db).is_err();
     // As root, nobody owns the directory and the 0444 file.
-    let Some(prefix) = unprivileged("refuses_to_run_a_read_only_store", blocked, Some(&sub)) else {
+    let test = "refuses_to_run_a_read_only_store";
+    let Some(prefix) = unprivileged(test, blocked, &sub, dir.path()) else {
         return;
     };
-    if !prefix.is_empty() {
-        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-    }
     let before = fingerprint(&db);
     let as_user = |args: &[&str]| hb_as(&prefix, args);
     refuses_to_write(&prefix, &db);
@@ -1439,40 +1429,31 @@ fn reads_a_store_in_a_directory_it_may_not_write() {
     std::fs::create_dir(&shared).unwrap();
     let db = init_store(&shared, &data("tiny.json"), "results.db");
     ok(&["run", "--db", s(&db), "--workers", "2", "--quiet"]);
-    let minima = hb(&[
+    let count = [
         "sql",
         "--db",
         s(&db),
         "--format",
         "csv",
         "SELECT COUNT(*) FROM minima",
-    ]);
+    ];
+    let minima = hb(&count);
     let mine = dir.path().join("mine");
     std::fs::create_dir(&mine).unwrap();
     std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o555)).unwrap();
     let blocked = std::fs::write(shared.join("probe"), b"").is_err();
     // As root, `shared` stays root's (0555); nobody gets a directory of its own for outputs.
     let test = "reads_a_store_in_a_directory_it_may_not_write";
-    let Some(prefix) = unprivileged(test, blocked, Some(&mine)) else {
+    let Some(prefix) = unprivileged(test, blocked, &mine, dir.path()) else {
         return;
     };
-    if !prefix.is_empty() {
-        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-    }
     let as_user = |args: &[&str]| hb_as(&prefix, args);
     let before = fingerprint(&db);
     let files = listing(&shared);
     let out = as_user(&["status", "--db", s(&db)]);
     assert_eq!(out.code, Some(0), "status: {out:?}");
     assert!(out.stdout.contains("explored"), "{}", out.stdout);
-    let out = as_user(&[
-        "sql",
-        "--db",
-        s(&db),
-        "--format",
-        "csv",
-        "SELECT COUNT(*) FROM minima",
-    ]);
+    let out = as_user(&count);
     assert_eq!(out.code, Some(0), "sql: {out:?}");
     assert_eq!(out.stdout, minima.stdout, "sql reads every minimum");
     let report = mine.join("report");

@@ -308,17 +308,17 @@ const TABLE_CELL: usize = 48;
 
 pub fn sql(args: SqlArgs) -> Result<(), CliError> {
     let store = Store::open_read_only(&args.db).map_err(store_error)?;
-    // A read-only store is not migrated: a query of a newer column fails on an older store.
-    let older = match store.schema_version() {
-        Ok(v) if v < crate::store::SCHEMA_VERSION => format!(
-            " (this store has schema version {v}, older than this program's {}: `hydra-batch \
-             resume` migrates it)",
-            crate::store::SCHEMA_VERSION
-        ),
-        _ => String::new(),
-    };
     let (names, rows) = store.query(&args.query).map_err(|e| match e {
         StoreError::Sqlite { source, .. } => {
+            // A read-only store is not migrated: a query of a newer column fails on an older one.
+            let older = match store.schema_version() {
+                Ok(v) if v < crate::store::SCHEMA_VERSION => format!(
+                    " (this store has schema version {v}, older than this program's {}: \
+                     `hydra-batch resume` migrates it)",
+                    crate::store::SCHEMA_VERSION
+                ),
+                _ => String::new(),
+            };
             CliError::Usage(format!("{}: {source}{older}", args.db.display()))
         }
         StoreError::Invalid { message, .. } => CliError::Usage(message),

@@ -332,17 +332,14 @@ pub fn open_all(paths: &[PathBuf]) -> Result<Vec<Network>> {
     if paths.is_empty() {
         return Err(ReportError::NoStores);
     }
-    let nets = paths
-        .iter()
-        .map(|p| Network::open(p))
-        .collect::<Result<Vec<_>>>()?;
+    // (A path that does not resolve is left to `Network::open` to refuse.)
     let files: Vec<Option<PathBuf>> = paths.iter().map(|p| p.canonicalize().ok()).collect();
     for (j, b) in files.iter().enumerate() {
         if let Some(i) = files[..j].iter().position(|a| a.is_some() && a == b) {
             return Err(ReportError::SameStore(paths[i].clone(), paths[j].clone()));
         }
     }
-    Ok(nets)
+    paths.iter().map(|p| Network::open(p)).collect()
 }
 
 /// Force evaluations of one store, by where they were spent.
