@@ -51,6 +51,10 @@ struct Tally {
     seconds: f64,
     string_evals: u64,
     descent_evals: u64,
+    /// Hessians (hand-off tests, P-RFO, ROS2 steps, Newton polishes), not counted in the force
+    /// evaluations: at 19 disks a Hessian with its eigendecomposition costs about 300 of them
+    /// (`cargo bench --bench kernel -- eigen`); ROS2 factorises its matrix by Cholesky instead.
+    hessians: u64,
     strings: usize,
     verified: usize,
     unique: usize,
@@ -126,6 +130,8 @@ fn run_method(
         t.strings += attempts.len();
         t.string_evals += attempts.iter().map(|a| a.force_evals).sum::<u64>();
         t.descent_evals += connections.iter().flatten().map(|c| c.force_evals).sum::<u64>();
+        t.hessians += attempts.iter().map(|a| a.hessian_evals).sum::<u64>()
+            + connections.iter().flatten().map(|c| c.hessian_evals).sum::<u64>();
         let verified = attempts.iter().filter(|a| a.outcome == Outcome::Saddle).count();
         t.verified += verified;
         t.unique += unique.len();
@@ -289,8 +295,8 @@ fn main() {
     if std::env::var("HYDRA_BENCH_FAST_ONLY").is_ok() {
         let per = (fast.string_evals + fast.descent_evals) as f64 / fast.verified.max(1) as f64;
         println!(
-            "fast only: {:.2} s, {} unique, {}/{} verified, {per:.0} evals/verified ({} in strings, {} in descents), saddle F {:.1e}, minimum F {:.1e}, descents agreeing {}/{} ({} unresolved), near_is_start {}",
-            fast.seconds, fast.unique, fast.verified, fast.strings, fast.string_evals, fast.descent_evals,
+            "fast only: {:.2} s, {} unique, {}/{} verified, {per:.0} evals/verified ({} in strings, {} in descents), {} Hessians, saddle F {:.1e}, minimum F {:.1e}, descents agreeing {}/{} ({} unresolved), near_is_start {}",
+            fast.seconds, fast.unique, fast.verified, fast.strings, fast.string_evals, fast.descent_evals, fast.hessians,
             max(&fast.saddle_force), max(&fast.minimum_force), fast.descents_agree, fast.descents, fast.unresolved, fast.near_is_start
         );
         return;
@@ -342,13 +348,14 @@ fn main() {
         .map(|w| (refind(w), ks(&paper_log, &log(&w.barriers))));
 
     println!(
-        "\n{:<14} {:>8} {:>6} {:>9} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "\n{:<14} {:>8} {:>6} {:>9} {:>12} {:>12} {:>9} {:>10} {:>10} {:>10} {:>10} {:>9}",
         "method",
         "seconds",
         "unique",
         "verified",
         "evals/verif",
         "evals/uniq",
+        "hess/verif",
         "F saddle",
         "dist",
         "dE",
@@ -373,8 +380,9 @@ fn main() {
             &t.minimum_force
         };
         println!(
-            "{:<14} {:>8.2} {:>6} {:>4}/{:<4} {:>12.0} {:>12.0} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e} {:>4}/{:<4}",
+            "{:<14} {:>8.2} {:>6} {:>4}/{:<4} {:>12.0} {:>12.0} {:>10.1} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e} {:>4}/{:<4}",
             name, t.seconds, t.unique, t.verified, t.strings, per(t, t.verified), per(t, t.unique),
+            t.hessians as f64 / t.verified.max(1) as f64,
             max(&e.saddle_force), max(&e.saddle_distance), max(&e.saddle_energy_error), max(mf), t.descents_agree, t.descents
         );
         if t.unresolved > 0 {
@@ -386,7 +394,7 @@ fn main() {
         plot.push((name.to_string(), per(t, t.verified), max(&e.saddle_force)));
         json_rows.push(json!({
             "method": name, "seconds": t.seconds, "strings": t.strings, "verified": t.verified, "unique": t.unique,
-            "string_force_evals": t.string_evals, "descent_force_evals": t.descent_evals,
+            "string_force_evals": t.string_evals, "descent_force_evals": t.descent_evals, "hessians": t.hessians,
             "force_evals_per_verified_saddle": per(t, t.verified), "force_evals_per_unique_saddle": per(t, t.unique),
             "verified_fraction": t.verified as f64 / t.strings.max(1) as f64,
             "saddle_max_force": {"max": max(&e.saddle_force), "median": median(&e.saddle_force)},

@@ -402,6 +402,9 @@ impl Job {
         if let Some(t) = d.flow_tol {
             positive(path, "params.descent.flow_tol", t)?;
         }
+        if let Some(s) = d.stiff {
+            positive(path, "params.descent.stiff.tol", s.tol)?;
+        }
         if d.images < 3 {
             return Err(field(path, "params.descent.images", "must be at least 3"));
         }

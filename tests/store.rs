@@ -1619,6 +1619,16 @@ fn refuses_bad_job_files() {
             vec!["field `params.climb.max_move`", "above 0"],
         ),
         (
+            "negative stiff descent tolerance",
+            with(&|v| v["params"] = json!({"descent": {"stiff": {"tol": -1e-7}}})),
+            vec!["field `params.descent.stiff.tol`", "-0.0000001"],
+        ),
+        (
+            "unknown stiff descent field",
+            with(&|v| v["params"] = json!({"descent": {"stiff": {"after": 10}}})),
+            vec!["params.descent.stiff.after", "unknown field"],
+        ),
+        (
             "params.method against method",
             with(&|v| {
                 v["method"] = json!("fast");

@@ -1802,6 +1802,7 @@ const NULLABLE: &[&str] = &[
     "max_move",                  // paper method: a fixed step
     "stability",                 // paper method: a fixed step
     "flow_tol",                  // paper method
+    "stiff",                     // paper method
     "min_nonrattler_eigenvalue", // floppy only (checked below)
 ];
 

@@ -7,7 +7,7 @@
 
 mod params;
 
-pub use params::{DescentParams, HandOff, Method, MinimizeParams, SearchParams};
+pub use params::{DescentParams, HandOff, Method, MinimizeParams, SearchParams, StiffFlow};
 
 use crate::model::{max_abs, HertzDisks, Landscape};
 use crate::numerics::flow;
@@ -463,14 +463,18 @@ pub struct Connection {
     pub path_energies: Vec<f64>,
     pub iterations: u64,
     pub force_evals: u64,
+    /// Hessians of both descents: ROS2's steps and the Newton polishes (not in the store).
+    pub hessian_evals: u64,
     pub seconds: f64,
 }
 
 /// Descent from `x0` along the gradient flow (eqn 6), sampling the trajectory every `spacing` of
 /// distance travelled: explicit Euler with step `dt` (the paper), or Dormand-Prince 5(4) with
 /// error control (`flow_tol`), which follows the flow closely enough to end in the basin the flow
-/// ends in. With `polish`, each time the max force drops below the hand-off force the Newton
-/// polish is tried; it is accepted only if it converges without moving any disk more than
+/// ends in; with `stiff` (and at most `stiff.max_dim` coordinates), a descent still going after
+/// `stiff.after_steps` steps goes on with the L-stable ROS2, whose steps are not held to the
+/// stiffest mode's stability limit. With `polish`, each time the max force drops below the
+/// hand-off force the Newton polish is tried; it is accepted only if it converges without moving any disk more than
 /// `polish_max_move` (a Newton step in a soft direction can otherwise carry the state into another
 /// basin), else the descent goes on to a ten times smaller hand-off force.
 fn descend(
@@ -509,15 +513,24 @@ fn descend(
     let min = loop {
         let budget = d.max_iter.saturating_sub(iterations);
         let stage = match d.flow_tol {
-            Some(tol) => flow::gradient_flow_observed(
-                disks,
-                &x,
-                tol,
-                tol,
-                stop_at,
-                flow::EVALS_PER_STEP * budget,
-                &mut sample,
-            ),
+            Some(tol) => {
+                // Dormand-Prince for the first `stiff.after_steps` steps, then ROS2 on the rest
+                // of the budget (the slow final approach to a soft minimum).
+                let evals = flow::EVALS_PER_STEP * budget;
+                let stiff = d.stiff.filter(|s| disks.dim() <= s.max_dim);
+                let explicit = stiff.map_or(evals, |s| {
+                    (flow::EVALS_PER_STEP * s.after_steps.saturating_sub(iterations)).min(evals)
+                });
+                let dopri = flow::gradient_flow_observed(disks, &x, tol, tol, stop_at, explicit, &mut sample);
+                let rest = evals.saturating_sub(dopri.force_evals);
+                match stiff {
+                    Some(s) if !dopri.converged && !there.get() && rest > 0 && dopri.energy.is_finite() => {
+                        flow::stiff_flow_observed(disks, &dopri.x, s.tol, s.tol, stop_at, rest, &mut sample)
+                            .after(&dopri)
+                    }
+                    _ => dopri,
+                }
+            }
             None => {
                 let mut g = vec![0.0; x.len()];
                 let mut steps = 0;
@@ -555,6 +568,7 @@ fn descend(
         };
         iterations += stage.iterations.max(1);
         force_evals += stage.force_evals;
+        hessian_evals += stage.hessian_evals;
         x.clone_from(&stage.x);
         if there.get() {
             break Minimized {
@@ -678,12 +692,14 @@ pub fn connect(
     }
     let mut iterations = near_min.iterations;
     let mut force_evals = near_min.force_evals;
+    let mut hessian_evals = near_min.hessian_evals;
     let mut cuts = 0;
     let (far_x, far_converged, mut path, mut energies) = match p.method {
         Method::Fast => {
             let (far_min, far_path, _) = descend(disks, &shift(1.0), d, spacing, &|_| false);
             iterations += far_min.iterations;
             force_evals += far_min.force_evals;
+            hessian_evals += far_min.hessian_evals;
             let mut path: Vec<Vec<f64>> = near_path.into_iter().rev().collect();
             path.push(saddle.coords.clone());
             path.extend(far_path);
@@ -721,6 +737,7 @@ pub fn connect(
                         let (far, conv) = if d.polish {
                             let m = minimize::newton(disks, &last, NewtonTarget::Minimum, 1e-15, 60);
                             force_evals += m.force_evals;
+                            hessian_evals += m.hessian_evals;
                             let ok = m.max_force < d.polish_accept;
                             (m.x, ok)
                         } else {
@@ -779,6 +796,7 @@ pub fn connect(
         path_energies: energies,
         iterations,
         force_evals,
+        hessian_evals,
         seconds: t0.elapsed().as_secs_f64(),
     })
 }

@@ -102,6 +102,33 @@ pub struct DescentParams {
     /// tolerance instead of explicit Euler with `dt` (fast mode). `max_iter` then caps steps of
     /// `flow::EVALS_PER_STEP` evaluations each (accepted or rejected).
     pub flow_tol: Option<f64>,
+    /// With `flow_tol`: a descent still going after `stiff.after_steps` Dormand-Prince steps goes
+    /// on with the L-stable ROS2 (`flow::stiff_flow_observed`). Absent (no switch) in the
+    /// parameters of stores made before it existed, so they resume as they began.
+    #[serde(default)]
+    pub stiff: Option<StiffFlow>,
+}
+
+/// The switch of a descent to a stiff integrator.
+///
+/// Near a marginally jammed minimum the Hessian's condition number reaches 1e4 and more: an
+/// explicit method's step is held at its stability limit `~3.3 / lambda_max` while the flow
+/// creeps along the softest mode at rate `lambda_min`, tens of thousands of steps. ROS2's step is
+/// limited only by accuracy along the slow modes, at the price of a Hessian and a Cholesky
+/// factorisation per step (about 20 gradients' worth at 19 disks), so it pays only once a descent
+/// is long.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffFlow {
+    /// Dormand-Prince steps before the switch.
+    pub after_steps: u64,
+    /// ROS2's absolute and relative tolerance. Its error estimate is that of the embedded
+    /// first-order step, larger than the error of the second-order step it takes.
+    pub tol: f64,
+    /// Only systems of at most this many coordinates switch: a step's dense Hessian and
+    /// factorisation cost `O(dim^3)` against the explicit step's `O(dim)`. The scaling benchmark
+    /// measured the descents 3 times slower with the switch at 128 coordinates (64 disks).
+    pub max_dim: usize,
 }
 
 /// Every parameter of a search from one minimum.
@@ -153,6 +180,7 @@ impl SearchParams {
                 polish_accept: 1e-12,
                 polish_max_move: 1e-3,
                 flow_tol: None,
+                stiff: None,
             },
         }
     }
@@ -198,6 +226,11 @@ impl SearchParams {
                 max_iter: 30_000,
                 polish: true,
                 flow_tol: Some(1e-8),
+                stiff: Some(StiffFlow {
+                    after_steps: 1000,
+                    tol: 1e-7,
+                    max_dim: 64,
+                }),
                 ..paper.descent
             },
             ..paper
@@ -209,5 +242,29 @@ impl SearchParams {
             Method::Paper => Self::paper(),
             Method::Fast => Self::fast(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_stored_before_the_stiff_switch_read_as_without_it() {
+        let mut v = serde_json::to_value(SearchParams::fast()).expect("encodes");
+        assert!(v["descent"]["stiff"].is_object());
+        v["descent"].as_object_mut().expect("an object").remove("stiff");
+        let old: SearchParams = serde_json::from_value(v).expect("decodes");
+        assert_eq!(old.descent.stiff, None);
+        assert_eq!(
+            SearchParams {
+                descent: DescentParams {
+                    stiff: SearchParams::fast().descent.stiff,
+                    ..old.descent
+                },
+                ..old
+            },
+            SearchParams::fast()
+        );
     }
 }

@@ -3,6 +3,7 @@
 
 use super::minimize::Minimized;
 use crate::model::{max_abs, Landscape};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// Dormand-Prince 5(4) tableau (nodes 0, 1/5, 3/10, 4/5, 8/9, 1, 1; the flow is autonomous).
 const A: [[f64; 6]; 7] = [
@@ -45,6 +46,30 @@ const E: [f64; 7] = [
     22.0 / 525.0,
     -1.0 / 40.0,
 ];
+
+/// One component's error relative to its tolerance, `|e| / (atol + rtol max(|x|, |y|))`;
+/// infinite where not finite (a stage far beyond stability), which rejects the step.
+fn scaled_error(e: f64, x: f64, y: f64, atol: f64, rtol: f64) -> f64 {
+    let v = (e / (atol + rtol * x.abs().max(y.abs()))).abs();
+    if v.is_finite() {
+        v
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The standard step-size controller for an error estimate of order `1 / exponent`:
+/// `0.9 err^(-exponent)`, within [0.2, 5].
+fn step_factor(err: f64, exponent: f64) -> f64 {
+    let factor = if err.is_infinite() {
+        0.2
+    } else if err > 0.0 {
+        0.9 * err.powf(-exponent)
+    } else {
+        5.0
+    };
+    factor.clamp(0.2, 5.0)
+}
 
 /// Gradient evaluations per step, accepted or rejected (the six stages after the first; the
 /// first is the last one of the step before).
@@ -121,10 +146,7 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
         let mut err = 0.0_f64;
         for a in 0..n {
             let e: f64 = (0..7).map(|s| E[s] * k[s][a]).sum::<f64>() * h;
-            let scale = atol + rtol * x[a].abs().max(stage[a].abs());
-            let v = (e / scale).abs();
-            // A non-finite stage (a step far beyond stability) rejects the step.
-            err = if v.is_finite() { err.max(v) } else { f64::INFINITY };
+            err = err.max(scaled_error(e, x[a], stage[a], atol, rtol));
         }
         tracing::trace!(h, err, "dopri step");
         if err <= 1.0 {
@@ -147,15 +169,140 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
                 };
             }
         }
-        // Standard controller with safety factor 0.9, growth limited to [0.2, 5].
-        let factor = if err.is_infinite() {
-            0.2
-        } else if err > 0.0 {
-            0.9 * err.powf(-0.2)
+        // The error estimate is O(h^5).
+        h *= step_factor(err, 0.2);
+    }
+}
+
+/// `gamma = 1 + 1/sqrt(2)` of the ROS2 Rosenbrock method (Verwer et al. 1999), which makes it
+/// L-stable: its stability function `(1 + (1 - 2 gamma) z) / (1 - gamma z)^2` vanishes at
+/// `z -> -inf`.
+const ROS2_GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
+
+/// Accepted steps one factorisation of ROS2's matrix may serve.
+const ROS2_REUSE: u32 = 8;
+
+/// The gradient flow integrated by ROS2, a linearly implicit (Rosenbrock) method: with
+/// `M = I + gamma h H`,
+///
+/// `M k1 = -grad E(x_n)`, `M k2 = -grad E(x_n + h k1) - 2 k1`,
+/// `x_{n+1} = x_n + (3/2) h k1 + (1/2) h k2`,
+///
+/// second order, with the error of the embedded linearly implicit Euler step `h (k1 + k2) / 2`
+/// held to `max_a |err_a| / (atol + rtol |x_a|) <= 1`. Being L-stable, its step is limited by
+/// how the slow modes curve, not by the stiffest one as an explicit method's is, which matters
+/// where the flow creeps along a soft valley towards a marginally jammed minimum (condition
+/// numbers of 1e4 and more). The order does not depend on `H` being the exact Hessian (the
+/// terms in `H` cancel at order `h^2`: a W-method), so a factorisation of `M` serves up to
+/// `ROS2_REUSE` (8) steps while the step the controller asks for is within a factor 2 above the
+/// one it was made for; a rejected step factorises the Hessian at the current state. A step
+/// costs two gradients (a rejected one, one); a new factorisation one Hessian, and `h` is halved
+/// until `M` is positive definite (`h < 1 / (gamma |lambda_min|)` near a saddle). Stops as
+/// [`gradient_flow_observed`] does, `max_evals` counting gradients.
+pub fn stiff_flow_observed<L: Landscape + ?Sized>(
+    l: &L,
+    x0: &[f64],
+    atol: f64,
+    rtol: f64,
+    ftol: f64,
+    max_evals: u64,
+    observe: &mut dyn FnMut(&[f64]) -> bool,
+) -> Minimized {
+    let n = x0.len();
+    let mut x = x0.to_vec();
+    let mut g = vec![0.0; n];
+    let mut energy = l.energy_gradient(&x, &mut g);
+    let (mut evals, mut hessians, mut steps) = (1u64, 0u64, 0u64);
+    let mut h = 1e-3;
+    let mut mid = vec![0.0; n];
+    let mut g1 = vec![0.0; n];
+    let mut next = vec![0.0; n];
+    let done = |x: Vec<f64>, energy: f64, g: &[f64], steps, evals, hessians| {
+        let max_force = max_abs(g);
+        Minimized {
+            x,
+            energy,
+            max_force,
+            iterations: steps,
+            force_evals: evals,
+            hessian_evals: hessians,
+            converged: max_force < ftol,
+        }
+    };
+    // The factorisation of `M` in use, the step it was made for, and the steps it has served;
+    // the Hessian at the current state once computed.
+    let mut factored: Option<(Cholesky<f64, Dyn>, f64, u32)> = None;
+    let (mut k1, mut k2) = (DVector::zeros(n), DVector::zeros(n));
+    let mut hess_here: Option<DMatrix<f64>> = None;
+    loop {
+        let max_force = max_abs(&g);
+        if max_force < ftol || evals >= max_evals || !energy.is_finite() || !max_force.is_finite() {
+            return done(x, energy, &g, steps, evals, hessians);
+        }
+        match &factored {
+            // ROS2 keeps its order with any matrix in place of the Jacobian (it is a W-method),
+            // so an older factorisation serves while the step it was made for is within a
+            // factor 2 below the one the controller asks for.
+            Some((_, made_for, served)) if *served < ROS2_REUSE && h >= *made_for && h <= 2.0 * made_for => {
+                h = *made_for
+            }
+            _ => {
+                let hess = hess_here.get_or_insert_with(|| {
+                    hessians += 1;
+                    l.hessian(&x)
+                });
+                // Halving h makes `M` definite unless the Hessian is not finite.
+                let mut halvings = 0;
+                factored = loop {
+                    let mut m = hess.scale(ROS2_GAMMA * h);
+                    for a in 0..n {
+                        m[(a, a)] += 1.0;
+                    }
+                    if let Some(c) = m.cholesky() {
+                        break Some((c, h, 0));
+                    }
+                    h *= 0.5;
+                    halvings += 1;
+                    if halvings > 60 {
+                        return done(x, energy, &g, steps, evals, hessians);
+                    }
+                };
+            }
+        }
+        let (chol, _, served) = factored.as_mut().expect("factorised above");
+        k1.iter_mut().zip(&g).for_each(|(k, g)| *k = -g);
+        chol.solve_mut(&mut k1);
+        for a in 0..n {
+            mid[a] = x[a] + h * k1[a];
+        }
+        l.energy_gradient(&mid, &mut g1);
+        evals += 1;
+        for a in 0..n {
+            k2[a] = -g1[a] - 2.0 * k1[a];
+        }
+        chol.solve_mut(&mut k2);
+        let mut err = 0.0_f64;
+        for a in 0..n {
+            next[a] = x[a] + h * (1.5 * k1[a] + 0.5 * k2[a]);
+            err = err.max(scaled_error(0.5 * h * (k1[a] + k2[a]), x[a], next[a], atol, rtol));
+        }
+        tracing::trace!(h, err, "ros2 step");
+        // The error estimate is O(h^2).
+        h *= step_factor(err, 0.5);
+        if err <= 1.0 {
+            *served += 1;
+            std::mem::swap(&mut x, &mut next);
+            hess_here = None;
+            energy = l.energy_gradient(&x, &mut g);
+            evals += 1;
+            steps += 1;
+            if !observe(&x) {
+                return done(x, energy, &g, steps, evals, hessians);
+            }
         } else {
-            5.0
-        };
-        h *= factor.clamp(0.2, 5.0);
+            // Rejected: the next try factorises the Hessian at this state.
+            factored = None;
+        }
     }
 }
 
@@ -166,24 +313,99 @@ mod tests {
     use crate::numerics::minimize::gradient_descent;
 
     #[test]
-    fn flow_from_both_sides_of_a_muller_brown_saddle() {
+    fn both_flows_from_both_sides_of_a_muller_brown_saddle() {
         // Saddle 1 (between minima A and C) and its unstable direction, roughly.
         let saddle = [-0.822_001_558_732_732, 0.624_312_802_814_871];
-        let h = MullerBrown.hessian(&saddle);
-        let eig = nalgebra::SymmetricEigen::new(h);
+        let eig = nalgebra::SymmetricEigen::new(MullerBrown.hessian(&saddle));
         let k = if eig.eigenvalues[0] < eig.eigenvalues[1] {
             0
         } else {
             1
         };
         let v = [eig.eigenvectors[(0, k)], eig.eigenvectors[(1, k)]];
-        for sign in [-1.0, 1.0] {
-            let x0 = [saddle[0] + sign * 0.01 * v[0], saddle[1] + sign * 0.01 * v[1]];
-            let flow = gradient_flow(&MullerBrown, &x0, 1e-10, 1e-8, 1e-4, 1_000_000);
-            let euler = gradient_descent(&MullerBrown, &x0, 1e-5, 1e-4, 10_000_000);
-            assert!(flow.converged && euler.converged, "{flow:?} {euler:?}");
-            let d = ((flow.x[0] - euler.x[0]).powi(2) + (flow.x[1] - euler.x[1]).powi(2)).sqrt();
-            assert!(d < 1e-5, "flow and tiny-step Euler end {d} apart");
+        let dopri = |x0: &[f64]| gradient_flow(&MullerBrown, x0, 1e-10, 1e-8, 1e-4, 1_000_000);
+        let ros2 =
+            |x0: &[f64]| stiff_flow_observed(&MullerBrown, x0, 1e-8, 1e-8, 1e-4, 1_000_000, &mut |_| true);
+        type Flow<'a> = &'a dyn Fn(&[f64]) -> Minimized;
+        let flows: [(&str, Flow); 2] = [("Dormand-Prince", &dopri), ("ROS2", &ros2)];
+        for (name, flow) in flows {
+            let mut ends = Vec::new();
+            for sign in [-1.0, 1.0] {
+                let x0 = [saddle[0] + sign * 0.01 * v[0], saddle[1] + sign * 0.01 * v[1]];
+                let flow = flow(&x0);
+                let euler = gradient_descent(&MullerBrown, &x0, 1e-5, 1e-4, 10_000_000);
+                assert!(flow.converged && euler.converged, "{name}: {flow:?} {euler:?}");
+                let d = ((flow.x[0] - euler.x[0]).powi(2) + (flow.x[1] - euler.x[1]).powi(2)).sqrt();
+                assert!(d < 1e-5, "{name} and tiny-step Euler end {d} apart");
+                ends.push(flow.x);
+            }
+            // The two sides end in different minima (A and C).
+            assert!((ends[0][0] - ends[1][0]).abs() > 0.1, "{name}: {ends:?}");
         }
+    }
+
+    /// `E = sum_a lambda_a (x_a - 1/2)^2 / 2` with `lambda` from 1e-4 to 1: a condition number
+    /// of 1e4, as near a marginally jammed minimum, centred like a disk in the unit box. The
+    /// exact flow is `x_a(t) - 1/2 = (x_a(0) - 1/2) exp(-lambda_a t)`.
+    struct StiffQuadratic(Vec<f64>);
+
+    impl Landscape for StiffQuadratic {
+        fn dim(&self) -> usize {
+            self.0.len()
+        }
+        fn energy(&self, x: &[f64]) -> f64 {
+            x.iter()
+                .zip(&self.0)
+                .map(|(x, l)| 0.5 * l * (x - 0.5).powi(2))
+                .sum()
+        }
+        fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+            for ((g, x), l) in grad.iter_mut().zip(x).zip(&self.0) {
+                *g = l * (x - 0.5);
+            }
+            self.energy(x)
+        }
+        fn hessian(&self, _: &[f64]) -> nalgebra::DMatrix<f64> {
+            nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(self.0.clone()))
+        }
+    }
+
+    #[test]
+    fn stiff_flow_follows_a_stiff_valley_in_far_fewer_steps() {
+        let l = StiffQuadratic((0..6).map(|a| 10f64.powf(-4.0 + 0.8 * a as f64)).collect());
+        let x0 = vec![0.51; 6];
+        // The softest force falls tenfold. Dormand-Prince needs ftol above lambda_max * atol,
+        // the amplitude its stiff modes keep at the stability limit.
+        let ftol = 1e-7;
+        let mut worst = 0.0_f64;
+        let mut observed = 0;
+        let stiff = stiff_flow_observed(&l, &x0, 1e-6, 1e-6, ftol, 1_000_000, &mut |x| {
+            // The time the softest coordinate says has passed; the other soft ones must agree.
+            let t = -((x[0] - 0.5) / (x0[0] - 0.5)).ln() / l.0[0];
+            for a in 1..3 {
+                let exact = (x0[a] - 0.5) * (-l.0[a] * t).exp();
+                worst = worst.max((x[a] - 0.5 - exact).abs() / (x0[a] - 0.5));
+            }
+            observed += 1;
+            true
+        });
+        let dopri = gradient_flow(&l, &x0, 1e-8, 1e-8, ftol, 100_000_000);
+        assert!(stiff.converged && dopri.converged, "{stiff:?} {dopri:?}");
+        assert_eq!(stiff.iterations, observed);
+        // Two gradients per accepted step, one per rejected one; a factorisation serves up to
+        // ROS2_REUSE steps, and a Hessian is computed only where one is factorised.
+        assert!(stiff.force_evals > 2 * stiff.iterations);
+        assert!(stiff.hessian_evals < stiff.iterations, "{stiff:?}");
+        assert!(stiff.hessian_evals as f64 >= stiff.iterations as f64 / f64::from(ROS2_REUSE));
+        assert!(
+            worst < 1e-3,
+            "ROS2 strays {worst:e} (relative) from the exact flow"
+        );
+        assert!(
+            5 * stiff.iterations < dopri.iterations,
+            "ROS2 {} steps, Dormand-Prince {}",
+            stiff.iterations,
+            dopri.iterations
+        );
     }
 }
