@@ -115,7 +115,7 @@ fn main() -> anyhow::Result<()> {
     let same = |a: &hydra_batch::explore::MinimumState, b: &hydra_batch::explore::MinimumState| {
         id.same(&a.coords, &a.jamming.rattlers, &b.coords, &b.jamming.rattlers)
     };
-    let (mut agree, mut right) = (0, [0, 0]);
+    let (mut agree, mut one_sided, mut right) = (0, 0, [0, 0]);
     for (k, (a, b)) in ends[0].iter().zip(&ends[1]).enumerate() {
         match (a, b) {
             (Some(a), Some(b)) if !same(&a.far, &b.far) => {
@@ -126,12 +126,12 @@ fn main() -> anyhow::Result<()> {
                     *r += usize::from(flow.iter().any(|m| same(m, &c.far)));
                 }
             }
-            (Some(_), None) | (None, Some(_)) => {}
+            (Some(_), None) | (None, Some(_)) => one_sided += 1,
             _ => agree += 1,
         }
     }
     println!(
-        "the same far minimum (or no edge) in both: {agree} of {}; where they differ, the accurate flow ends at the far minimum of the one with the switch {} times, of the one without {} times",
+        "the same far minimum (or no edge) in both: {agree} of {}; an edge in one only: {one_sided}; where the far minima differ, the far minimum is an end of the accurate flow (from either side, as check_descents judges) for the one with the switch {} times, for the one without {} times",
         cases.len(),
         right[0],
         right[1]

@@ -404,6 +404,13 @@ impl Job {
         }
         if let Some(s) = d.stiff {
             positive(path, "params.descent.stiff.tol", s.tol)?;
+            if d.flow_tol.is_none() {
+                return Err(field(
+                    path,
+                    "params.descent.stiff",
+                    "switches from the Dormand-Prince flow, so it needs params.descent.flow_tol",
+                ));
+            }
         }
         if d.images < 3 {
             return Err(field(path, "params.descent.images", "must be at least 3"));

@@ -1629,6 +1629,14 @@ fn refuses_bad_job_files() {
             vec!["params.descent.stiff.after", "unknown field"],
         ),
         (
+            "stiff descent without the flow it switches from",
+            with(&|v| {
+                v["method"] = json!("paper");
+                v["params"] = json!({"descent": {"stiff": {"after_steps": 10, "tol": 1e-7, "max_dim": 64}}});
+            }),
+            vec!["field `params.descent.stiff`", "needs params.descent.flow_tol"],
+        ),
+        (
             "params.method against method",
             with(&|v| {
                 v["method"] = json!("fast");

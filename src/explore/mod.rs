@@ -514,18 +514,22 @@ fn descend(
         let budget = d.max_iter.saturating_sub(iterations);
         let stage = match d.flow_tol {
             Some(tol) => {
-                // Dormand-Prince for the first `stiff.after_steps` steps, then ROS2 on the rest
-                // of the budget (the slow final approach to a soft minimum).
-                let evals = flow::EVALS_PER_STEP * budget;
+                // Dormand-Prince for the first `stiff.after_steps` steps, then ROS2 for the rest
+                // of the budget (the slow final approach to a soft minimum). `max_iter` caps the
+                // steps tried by both together.
+                let evals = flow::EVALS_PER_STEP.saturating_mul(budget);
                 let stiff = d.stiff.filter(|s| disks.dim() <= s.max_dim);
                 let explicit = stiff.map_or(evals, |s| {
-                    (flow::EVALS_PER_STEP * s.after_steps.saturating_sub(iterations)).min(evals)
+                    flow::EVALS_PER_STEP
+                        .saturating_mul(s.after_steps.saturating_sub(iterations))
+                        .min(evals)
                 });
                 let dopri = flow::gradient_flow_observed(disks, &x, tol, tol, stop_at, explicit, &mut sample);
-                let rest = evals.saturating_sub(dopri.force_evals);
+                let rest = budget.saturating_sub(dopri.force_evals.div_ceil(flow::EVALS_PER_STEP));
                 match stiff {
                     Some(s) if !dopri.converged && !there.get() && rest > 0 && dopri.energy.is_finite() => {
-                        flow::stiff_flow_observed(disks, &dopri.x, s.tol, s.tol, stop_at, rest, &mut sample)
+                        let ros2 = flow::ROS2_EVALS_PER_STEP * rest;
+                        flow::stiff_flow_observed(disks, &dopri.x, s.tol, s.tol, stop_at, ros2, &mut sample)
                             .after(&dopri)
                     }
                     _ => dopri,

@@ -99,8 +99,8 @@ pub struct DescentParams {
     /// The polish may move no disk further than this; else the descent goes on first.
     pub polish_max_move: f64,
     /// Integrate the single descents with Dormand-Prince 5(4) at this absolute and relative
-    /// tolerance instead of explicit Euler with `dt` (fast mode). `max_iter` then caps steps of
-    /// `flow::EVALS_PER_STEP` evaluations each (accepted or rejected).
+    /// tolerance instead of explicit Euler with `dt` (fast mode). `max_iter` then caps the steps
+    /// tried, accepted or rejected, of Dormand-Prince and ROS2 together.
     pub flow_tol: Option<f64>,
     /// With `flow_tol`: a descent still going after `stiff.after_steps` Dormand-Prince steps goes
     /// on with the L-stable ROS2 (`flow::stiff_flow_observed`). Absent (no switch) in the
@@ -114,20 +114,21 @@ pub struct DescentParams {
 /// Near a marginally jammed minimum the Hessian's condition number reaches 1e4 and more: an
 /// explicit method's step is held at its stability limit `~3.3 / lambda_max` while the flow
 /// creeps along the softest mode at rate `lambda_min`, tens of thousands of steps. ROS2's step is
-/// limited only by accuracy along the slow modes, at the price of a Hessian and a Cholesky
-/// factorisation per step (about 20 gradients' worth at 19 disks), so it pays only once a descent
-/// is long.
+/// limited only by accuracy along the slow modes, at the price of two solves with a Cholesky
+/// factorisation per step, and a Hessian with a new factorisation every few steps (together
+/// about 15 gradients' worth at 19 disks), so it pays only once a descent is long.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StiffFlow {
-    /// Dormand-Prince steps before the switch.
+    /// Dormand-Prince steps before the switch (0: ROS2 from the start).
     pub after_steps: u64,
     /// ROS2's absolute and relative tolerance. Its error estimate is that of the embedded
     /// first-order step, larger than the error of the second-order step it takes.
     pub tol: f64,
     /// Only systems of at most this many coordinates switch: a step's dense Hessian and
     /// factorisation cost `O(dim^3)` against the explicit step's `O(dim)`. The scaling benchmark
-    /// measured the descents 3 times slower with the switch at 128 coordinates (64 disks).
+    /// measured the descents 3 times slower with the switch at 128 coordinates (64 disks) and
+    /// faster at 38 (19 disks); between them it is untested. 0: never switch.
     pub max_dim: usize,
 }
 

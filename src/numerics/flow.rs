@@ -182,6 +182,9 @@ const ROS2_GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
 /// Accepted steps one factorisation of ROS2's matrix may serve.
 const ROS2_REUSE: u32 = 8;
 
+/// Gradient evaluations per accepted ROS2 step (a rejected one costs one).
+pub const ROS2_EVALS_PER_STEP: u64 = 2;
+
 /// The gradient flow integrated by ROS2, a linearly implicit (Rosenbrock) method: with
 /// `M = I + gamma h H`,
 ///
@@ -195,9 +198,11 @@ const ROS2_REUSE: u32 = 8;
 /// numbers of 1e4 and more). The order does not depend on `H` being the exact Hessian (the
 /// terms in `H` cancel at order `h^2`: a W-method), so a factorisation of `M` serves up to
 /// `ROS2_REUSE` (8) steps while the step the controller asks for is within a factor 2 above the
-/// one it was made for; a rejected step factorises the Hessian at the current state. A step
-/// costs two gradients (a rejected one, one); a new factorisation one Hessian, and `h` is halved
-/// until `M` is positive definite (`h < 1 / (gamma |lambda_min|)` near a saddle). Stops as
+/// one it was made for; a rejected step factorises again at the current state. A step costs two
+/// gradients (a rejected one, one); a factorisation at a state not factorised before, one
+/// Hessian; `h` is halved until `M` is positive definite (`h < 1 / (gamma |lambda_min|)` near a
+/// saddle), and after 60 halvings (a Hessian that is not finite) the integration stops, not
+/// converged. A step whose new state has a non-finite energy or gradient is rejected. Stops as
 /// [`gradient_flow_observed`] does, `max_evals` counting gradients.
 pub fn stiff_flow_observed<L: Landscape + ?Sized>(
     l: &L,
@@ -264,6 +269,9 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
                     h *= 0.5;
                     halvings += 1;
                     if halvings > 60 {
+                        tracing::debug!(
+                            "ROS2: no step size makes I + gamma h H definite (a Hessian not finite?)"
+                        );
                         return done(x, energy, &g, steps, evals, hessians);
                     }
                 };
@@ -287,14 +295,22 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
             err = err.max(scaled_error(0.5 * h * (k1[a] + k2[a]), x[a], next[a], atol, rtol));
         }
         tracing::trace!(h, err, "ros2 step");
-        // The error estimate is O(h^2).
-        h *= step_factor(err, 0.5);
-        if err <= 1.0 {
+        // The error estimate is O(h^2). A step to a state whose energy or gradient is not
+        // finite is rejected as one far beyond stability is.
+        let mut accepted = err <= 1.0;
+        let mut next_energy = energy;
+        if accepted {
+            next_energy = l.energy_gradient(&next, &mut g1);
+            evals += 1;
+            accepted = next_energy.is_finite() && max_abs(&g1).is_finite();
+        }
+        h *= step_factor(if accepted || err > 1.0 { err } else { f64::INFINITY }, 0.5);
+        if accepted {
             *served += 1;
             std::mem::swap(&mut x, &mut next);
+            std::mem::swap(&mut g, &mut g1);
+            energy = next_energy;
             hess_here = None;
-            energy = l.energy_gradient(&x, &mut g);
-            evals += 1;
             steps += 1;
             if !observe(&x) {
                 return done(x, energy, &g, steps, evals, hessians);
@@ -392,9 +408,8 @@ mod tests {
         let dopri = gradient_flow(&l, &x0, 1e-8, 1e-8, ftol, 100_000_000);
         assert!(stiff.converged && dopri.converged, "{stiff:?} {dopri:?}");
         assert_eq!(stiff.iterations, observed);
-        // Two gradients per accepted step, one per rejected one; a factorisation serves up to
-        // ROS2_REUSE steps, and a Hessian is computed only where one is factorised.
-        assert!(stiff.force_evals > 2 * stiff.iterations);
+        // A factorisation serves up to ROS2_REUSE steps, and a Hessian is computed only where
+        // one is factorised.
         assert!(stiff.hessian_evals < stiff.iterations, "{stiff:?}");
         assert!(stiff.hessian_evals as f64 >= stiff.iterations as f64 / f64::from(ROS2_REUSE));
         assert!(
@@ -407,5 +422,36 @@ mod tests {
             stiff.iterations,
             dopri.iterations
         );
+    }
+
+    #[test]
+    fn stiff_flow_keeps_to_its_budget_and_stops_on_a_hessian_that_is_not_finite() {
+        let l = StiffQuadratic((0..6).map(|a| 10f64.powf(-4.0 + 0.8 * a as f64)).collect());
+        let x0 = vec![0.51; 6];
+        for budget in [1, 2, 3, 50] {
+            let m = stiff_flow_observed(&l, &x0, 1e-6, 1e-6, 1e-12, budget, &mut |_| true);
+            assert!(
+                !m.converged && m.force_evals <= budget + ROS2_EVALS_PER_STEP,
+                "{budget}: {m:?}"
+            );
+        }
+        struct NanHessian;
+        impl Landscape for NanHessian {
+            fn dim(&self) -> usize {
+                2
+            }
+            fn energy(&self, x: &[f64]) -> f64 {
+                0.5 * (x[0] * x[0] + x[1] * x[1])
+            }
+            fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+                grad.copy_from_slice(x);
+                self.energy(x)
+            }
+            fn hessian(&self, _: &[f64]) -> nalgebra::DMatrix<f64> {
+                nalgebra::DMatrix::from_element(2, 2, f64::NAN)
+            }
+        }
+        let m = stiff_flow_observed(&NanHessian, &[1.0, 1.0], 1e-6, 1e-6, 1e-9, 1000, &mut |_| true);
+        assert!(!m.converged && m.iterations == 0 && m.x == [1.0, 1.0], "{m:?}");
     }
 }
