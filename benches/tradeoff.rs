@@ -21,6 +21,7 @@
 //! flow (Dormand-Prince 5(4), tolerance 1e-11) reaches from the same saddle. "paper (raw)" is what
 //! the paper's own method reports: the converged climbing image before any refinement.
 
+#[allow(dead_code)] // (uses the minima and the reference descent, not the store's columns)
 mod common;
 
 use common::reference_descent;

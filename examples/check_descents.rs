@@ -39,11 +39,6 @@ struct Checked {
     ends: [f64; 2],
 }
 
-fn coords(text: &str) -> rusqlite::Result<Vec<f64>> {
-    serde_json::from_str(text)
-        .map_err(|e| rusqlite::Error::FromSqlConversionFailure(0, rusqlite::types::Type::Text, e.into()))
-}
-
 fn main() {
     if let Err(e) = run() {
         eprintln!("check_descents: {e:#}");
@@ -87,9 +82,9 @@ fn run() -> anyhow::Result<()> {
         .query_map([limit], |r| {
             Ok(Edge {
                 id: r.get(0)?,
-                saddle: coords(&r.get::<_, String>(1)?)?,
-                from: coords(&r.get::<_, String>(2)?)?,
-                to: coords(&r.get::<_, String>(3)?)?,
+                saddle: common::coords(&r.get::<_, String>(1)?)?,
+                from: common::coords(&r.get::<_, String>(2)?)?,
+                to: common::coords(&r.get::<_, String>(3)?)?,
                 near_is_start: r.get::<_, i64>(4)? != 0,
             })
         })

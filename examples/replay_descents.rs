@@ -21,11 +21,6 @@ use hydra_batch::numerics::linalg::spectrum;
 use rusqlite::Connection as Db;
 use std::time::Instant;
 
-fn coords(text: &str) -> rusqlite::Result<Vec<f64>> {
-    serde_json::from_str(text)
-        .map_err(|e| rusqlite::Error::FromSqlConversionFailure(0, rusqlite::types::Type::Text, e.into()))
-}
-
 fn main() -> anyhow::Result<()> {
     let path = std::env::args().nth(1).context("usage: replay_descents STORE")?;
     let limit: i64 = std::env::var("HYDRA_REPLAY_EDGES")
@@ -39,7 +34,10 @@ fn main() -> anyhow::Result<()> {
     )?;
     let rows: Vec<(Vec<f64>, Vec<f64>)> = q
         .query_map([limit], |r| {
-            Ok((coords(&r.get::<_, String>(0)?)?, coords(&r.get::<_, String>(1)?)?))
+            Ok((
+                common::coords(&r.get::<_, String>(0)?)?,
+                common::coords(&r.get::<_, String>(1)?)?,
+            ))
         })?
         .collect::<Result<_, _>>()?;
     let disks = HertzDisks::paper();

@@ -1,5 +1,6 @@
 //! What the benchmarks and the examples share: their minima, the accurate descent that descents
-//! are judged against, and parameters with a JSON overlay from the environment.
+//! are judged against, parameters with a JSON overlay from the environment, and reading a
+//! store's coordinates.
 
 use hydra_batch::explore::{
     characterise, find_minimum, random_configuration, Method, MinimizeParams, MinimumState, SearchParams,
@@ -62,4 +63,10 @@ pub fn params_with(method: Method, var: &str) -> SearchParams {
         .ok()
         .map(|text| serde_json::from_str(&text).unwrap_or_else(|e| panic!("{var} is not JSON: {e}")));
     hydra_batch::job::method_params(method, over.as_ref(), var).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A store's coordinates column (JSON) as a rusqlite value.
+pub fn coords(text: &str) -> rusqlite::Result<Vec<f64>> {
+    serde_json::from_str(text)
+        .map_err(|e| rusqlite::Error::FromSqlConversionFailure(0, rusqlite::types::Type::Text, e.into()))
 }

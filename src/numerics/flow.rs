@@ -47,6 +47,33 @@ const E: [f64; 7] = [
     -1.0 / 40.0,
 ];
 
+/// Whether a flow stops before its next step: converged, out of its budget of gradients, or no
+/// longer finite.
+fn must_stop(max_force: f64, energy: f64, ftol: f64, evals: u64, max_evals: u64) -> bool {
+    max_force < ftol || evals >= max_evals || !energy.is_finite() || !max_force.is_finite()
+}
+
+/// A flow's result where it stopped: `slope` is the gradient there (or the velocity, its
+/// negative), and `(steps, evals, hessians)` what it cost.
+fn stopped(
+    x: Vec<f64>,
+    energy: f64,
+    slope: &[f64],
+    ftol: f64,
+    (steps, evals, hessians): (u64, u64, u64),
+) -> Minimized {
+    let max_force = max_abs(slope);
+    Minimized {
+        x,
+        energy,
+        max_force,
+        iterations: steps,
+        force_evals: evals,
+        hessian_evals: hessians,
+        converged: max_force < ftol,
+    }
+}
+
 /// One component's error relative to its tolerance, `|e| / (atol + rtol max(|x|, |y|))`;
 /// infinite where not finite (a stage far beyond stability), which rejects the step.
 fn scaled_error(e: f64, x: f64, y: f64, atol: f64, rtol: f64) -> f64 {
@@ -118,17 +145,8 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
     // The energy at the last stage, which is the next state (FSAL).
     let mut stage_energy = energy;
     loop {
-        let max_force = max_abs(&k[0]);
-        if max_force < ftol || evals >= max_evals || !energy.is_finite() || !max_force.is_finite() {
-            return Minimized {
-                x,
-                energy,
-                max_force,
-                iterations: steps,
-                force_evals: evals,
-                hessian_evals: 0,
-                converged: max_force < ftol,
-            };
+        if must_stop(max_abs(&k[0]), energy, ftol, evals, max_evals) {
+            return stopped(x, energy, &k[0], ftol, (steps, evals, 0));
         }
         for s in 1..7 {
             for a in 0..n {
@@ -157,16 +175,7 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
             k.swap(0, 6);
             steps += 1;
             if !observe(&x) {
-                let max_force = max_abs(&k[0]);
-                return Minimized {
-                    x,
-                    energy,
-                    max_force,
-                    iterations: steps,
-                    force_evals: evals,
-                    hessian_evals: 0,
-                    converged: max_force < ftol,
-                };
+                return stopped(x, energy, &k[0], ftol, (steps, evals, 0));
             }
         }
         // The error estimate is O(h^5).
@@ -222,27 +231,14 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
     let mut mid = vec![0.0; n];
     let mut g1 = vec![0.0; n];
     let mut next = vec![0.0; n];
-    let done = |x: Vec<f64>, energy: f64, g: &[f64], steps, evals, hessians| {
-        let max_force = max_abs(g);
-        Minimized {
-            x,
-            energy,
-            max_force,
-            iterations: steps,
-            force_evals: evals,
-            hessian_evals: hessians,
-            converged: max_force < ftol,
-        }
-    };
     // The factorisation of `M` in use, the step it was made for, and the steps it has served;
     // the Hessian at the current state once computed.
     let mut factored: Option<(Cholesky<f64, Dyn>, f64, u32)> = None;
     let (mut k1, mut k2) = (DVector::zeros(n), DVector::zeros(n));
     let mut hess_here: Option<DMatrix<f64>> = None;
     loop {
-        let max_force = max_abs(&g);
-        if max_force < ftol || evals >= max_evals || !energy.is_finite() || !max_force.is_finite() {
-            return done(x, energy, &g, steps, evals, hessians);
+        if must_stop(max_abs(&g), energy, ftol, evals, max_evals) {
+            return stopped(x, energy, &g, ftol, (steps, evals, hessians));
         }
         match &factored {
             // ROS2 keeps its order with any matrix in place of the Jacobian (it is a W-method),
@@ -272,7 +268,7 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
                         tracing::debug!(
                             "ROS2: no step size makes I + gamma h H definite (a Hessian not finite?)"
                         );
-                        return done(x, energy, &g, steps, evals, hessians);
+                        return stopped(x, energy, &g, ftol, (steps, evals, hessians));
                     }
                 };
             }
@@ -313,7 +309,7 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
             hess_here = None;
             steps += 1;
             if !observe(&x) {
-                return done(x, energy, &g, steps, evals, hessians);
+                return stopped(x, energy, &g, ftol, (steps, evals, hessians));
             }
         } else {
             // Rejected: the next try factorises the Hessian at this state.
