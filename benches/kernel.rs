@@ -13,7 +13,7 @@ use criterion::{BenchmarkGroup, BenchmarkId, Criterion, SamplingMode};
 use hydra_batch::explore::{
     characterise, random_configuration, run_string, string_seed, MinimumState, SearchParams,
 };
-use hydra_batch::model::{HertzDisks, Landscape};
+use hydra_batch::model::{HertzDisks, Landscape, PairList};
 use hydra_batch::numerics::jamming::Label;
 use hydra_batch::numerics::linalg::{count_below, spectrum};
 use hydra_batch::numerics::minimize::gradient_descent;
@@ -170,6 +170,15 @@ fn bench_energy_gradient(c: &mut Criterion, cases: &[Case]) {
         group.bench_with_input(BenchmarkId::new("library", case.n), case, |b, case| {
             b.iter(|| black_box(case.disks.energy_gradient(black_box(&case.x), &mut grad)))
         });
+        let mut list = PairList::new();
+        group.bench_with_input(BenchmarkId::new("listed", case.n), case, |b, case| {
+            b.iter(|| {
+                black_box(
+                    case.disks
+                        .energy_gradient_listed(black_box(&case.x), &mut grad, &mut list),
+                )
+            })
+        });
         group.bench_with_input(BenchmarkId::new("baseline", case.n), case, |b, case| {
             b.iter(|| black_box(baseline(&case.disks, black_box(&case.x), &mut grad)))
         });
@@ -308,23 +317,31 @@ fn ns_per_call(reps: u32, mut f: impl FnMut() -> f64) -> f64 {
 fn summary(cases: &[Case], strings: &[StringCost]) {
     eprintln!();
     eprintln!("energy+gradient, ns per evaluation (best of 3 Instant loops)");
+    eprintln!("(listed: with a pair list built at the point, as a string's image or a descent keeps one)");
     eprintln!(
-        "{:>6} {:>8} {:>14} {:>14} {:>8}",
-        "N", "reps", "library", "baseline", "ratio"
+        "{:>6} {:>8} {:>14} {:>14} {:>14} {:>8} {:>8}",
+        "N", "reps", "library", "listed", "baseline", "ratio", "listed"
     );
     for case in cases {
         let mut grad = vec![0.0; case.disks.dim()];
         let lib = ns_per_call(case.reps, || {
             case.disks.energy_gradient(black_box(&case.x), &mut grad)
         });
+        let mut list = PairList::new();
+        let listed = ns_per_call(case.reps, || {
+            case.disks
+                .energy_gradient_listed(black_box(&case.x), &mut grad, &mut list)
+        });
         let base = ns_per_call(case.reps, || baseline(&case.disks, black_box(&case.x), &mut grad));
         eprintln!(
-            "{:>6} {:>8} {:>14.1} {:>14.1} {:>8.2}",
+            "{:>6} {:>8} {:>14.1} {:>14.1} {:>14.1} {:>8.2} {:>8.2}",
             case.n,
             case.reps,
             lib,
+            listed,
             base,
-            base / lib
+            base / lib,
+            base / listed
         );
     }
     if let Some(case19) = cases.iter().find(|c| c.n == 19) {

@@ -10,7 +10,7 @@
 //! overlapping, outside the box, far outside it, on cell boundaries, with coincident and nearly
 //! coincident centres, and with non-finite coordinates.
 
-use hydra_batch::model::{HertzDisks, Kernel, Landscape};
+use hydra_batch::model::{HertzDisks, Kernel, Landscape, PairList};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -446,6 +446,38 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
             _ => {}
         }
     }
+    // With a pair list: built at `x`, then serving points within its reach (all coordinates
+    // moved by up to 0.999 reach, pseudo-randomly), each against the reference.
+    let mut list = PairList::new();
+    let mut g = vec![f64::NAN; dim];
+    let e = d.energy_gradient_listed(x, &mut g, &mut list);
+    prop_assert_eq!(e.to_bits(), e_ref.to_bits(), "listed energy {} vs {}", e, e_ref);
+    prop_assert_eq!(bits(&g), bits(&g_ref), "listed gradient differs");
+    // (`avx2`: coordinates NaN or at most 2^20, which the list is built at; it serves only
+    // points near finite ones.)
+    let built = avx2 && d.n() < 96 && Kernel::preferred() == Kernel::Avx2;
+    prop_assert_eq!(list.rebuilds(), u64::from(built), "the list was (not) built");
+    if built && x.iter().all(|v| v.is_finite()) {
+        let mut state = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
+        for _ in 0..4 {
+            let moved: Vec<f64> = x
+                .iter()
+                .map(|v| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+                    v + 0.999 * list.reach() * (2.0 * u - 1.0)
+                })
+                .collect();
+            let mut g_ref = vec![0.0; dim];
+            let e_ref = r.energy_gradient(&moved, &mut g_ref);
+            let e = d.energy_gradient_listed(&moved, &mut g, &mut list);
+            prop_assert_eq!(e.to_bits(), e_ref.to_bits(), "served energy {} vs {}", e, e_ref);
+            prop_assert_eq!(bits(&g), bits(&g_ref), "served gradient differs");
+        }
+        prop_assert_eq!(list.rebuilds(), 1, "a point within reach rebuilt the list");
+    }
     prop_assert_eq!(d.contacts(x).pairs, r.pairs(x));
     if with_hessian {
         let h = d.hessian(x);
@@ -556,4 +588,85 @@ fn bit_identical_other_systems() {
             }
         }
     }
+}
+
+/// A pair just outside contact when the list is built comes into contact within its reach: the
+/// list must hold it. Two disks of radius `R` at distance `2 R + skin / 2` (`skin = R / 8`, reach
+/// `skin / 4`) each move by the reach towards the other, closing the gap by `skin / 2` to 0 and
+/// then past it by a margin inside the reach.
+#[test]
+fn pair_list_holds_pairs_that_come_into_contact() {
+    if !avx2() {
+        return;
+    }
+    let radius = 0.2;
+    let d = HertzDisks::new(vec![radius, radius], 2.0, 1.0, 1.0).unwrap();
+    let r = sys(&d);
+    let skin = radius / 8.0;
+    let mut list = PairList::new();
+    let mut g = vec![0.0; 4];
+    let x0 = [0.5, 0.5, 0.5 + 2.0 * radius + 0.4 * skin, 0.5];
+    assert_eq!(d.energy_gradient_listed(&x0, &mut g, &mut list), 0.0);
+    assert_eq!(list.reach(), skin / 4.0);
+    let step = 0.99 * list.reach();
+    let x = [x0[0] + step, 0.5 + step, x0[2] - step, 0.5 - step];
+    let mut g_ref = vec![0.0; 4];
+    let e_ref = r.energy_gradient(&x, &mut g_ref);
+    assert!(e_ref > 0.0, "the disks overlap after the move");
+    assert_eq!(
+        d.energy_gradient_listed(&x, &mut g, &mut list).to_bits(),
+        e_ref.to_bits()
+    );
+    assert_eq!(bits(&g), bits(&g_ref));
+    assert_eq!(
+        (list.rebuilds(), list.candidates()),
+        (1, 1),
+        "served by the first list"
+    );
+}
+
+/// A list follows random walks of random configurations (steps of a tenth of the reach, so that
+/// it serves many points between rebuilds), handed from one system to the next (two of them of
+/// 19 disks with other radii), which rebuilds it; every point against the reference.
+#[test]
+fn pair_list_follows_random_walks() {
+    let mut walks = 0;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let systems = [
+        system(19),
+        system(64),
+        system(95),
+        HertzDisks::new(vec![0.11; 19], 1.0, 1.0, 1.0).unwrap(),
+    ];
+    let mut list = PairList::new();
+    let mut served = 0;
+    for _ in 0..20 {
+        for d in &systems {
+            let r = sys(d);
+            let dim = d.dim();
+            let mut x = configuration(d, rng.gen_range(0..8), 0, rng.gen());
+            let reach = d.radii().iter().cloned().fold(0.0, f64::max) / 32.0;
+            let before = list.rebuilds();
+            let (mut g, mut g_ref) = (vec![0.0; dim], vec![0.0; dim]);
+            for _ in 0..200 {
+                for v in x.iter_mut() {
+                    *v += rng.gen_range(-0.1..0.1) * reach;
+                }
+                let e_ref = r.energy_gradient(&x, &mut g_ref);
+                let e = d.energy_gradient_listed(&x, &mut g, &mut list);
+                assert_eq!(e.to_bits(), e_ref.to_bits());
+                assert_eq!(bits(&g), bits(&g_ref));
+            }
+            if takes(d, &x, true) {
+                walks += 1;
+                let builds = list.rebuilds() - before;
+                assert!(builds >= 1, "a new system must rebuild the list");
+                served += 200 - builds;
+            }
+        }
+    }
+    assert!(
+        !avx2() || (walks > 40 && served > walks * 150),
+        "{walks} walks, {served} points served"
+    );
 }

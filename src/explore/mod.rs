@@ -9,7 +9,7 @@ mod params;
 
 pub use params::{DescentParams, HandOff, Method, MinimizeParams, SearchParams, StiffFlow};
 
-use crate::model::{max_abs, HertzDisks, Landscape};
+use crate::model::{max_abs, HertzDisks, Landscape, PairList};
 use crate::numerics::flow;
 use crate::numerics::identity::Identity;
 use crate::numerics::jamming::{self, Jamming, Label};
@@ -537,9 +537,10 @@ fn descend(
             }
             None => {
                 let mut g = vec![0.0; x.len()];
+                let mut list = PairList::new();
                 let mut steps = 0;
                 loop {
-                    let energy = disks.energy_gradient(&x, &mut g);
+                    let energy = disks.energy_gradient_listed(&x, &mut g, &mut list);
                     let max_force = max_abs(&g);
                     if max_force < stop_at || steps >= budget || !energy.is_finite() || !max_force.is_finite()
                     {

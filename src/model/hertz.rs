@@ -31,6 +31,84 @@ pub struct Contacts {
     pub walls: Vec<(usize, Wall)>,
 }
 
+/// Candidate pairs for the energy and gradient of configurations near a reference one (a Verlet
+/// list), for [`Landscape::energy_gradient_listed`]: one list per sequence of nearby
+/// configurations (an image of a string, a descent).
+///
+/// A list built at `y` holds, in the scalar search's order (`i < j`, lexicographic), the pairs
+/// with `|y_i - y_j|^2 < (R_i + R_j + skin)^2` (as computed), `skin = max R / 4`. It serves every
+/// `x` with `|x_k - y_k| <= reach = skin / 4` for all coordinates `k`, and is rebuilt at `x`
+/// otherwise. Why no overlap is missed: a pair left out has `|y_i - y_j| >= (R_i + R_j +
+/// skin)(1 - 4u)` (`u = 2^-53`; each f64 operation is off by a relative `u` at most), each disk
+/// moved by at most `sqrt(2) reach`, so `|x_i - x_j| >= R_i + R_j + skin (1 - sqrt(2) / 2) - 4u
+/// (R_i + R_j + skin) > (R_i + R_j)(1 + 4u)`, above what the f64 test `r2 < s^2` can pass.
+/// Coordinates' magnitude does not enter: differences of f64 numbers are off by a relative `u`.
+///
+/// A list remembers the radii it was built for and is rebuilt for another system. The AVX2
+/// kernel uses it for systems below the cell list's size; elsewhere it is ignored.
+#[derive(Debug, Clone, Default)]
+pub struct PairList {
+    radii: Vec<f64>,
+    reference: Vec<f64>,
+    /// Candidates `i << 8 | j`, `count` of them, then copies of the last up to a multiple of 4.
+    codes: Vec<u16>,
+    count: usize,
+    reach: f64,
+    rebuilds: u64,
+}
+
+impl PairList {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// How often the list was (re)built.
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// How far (in every coordinate) from the configuration it was last built at the list
+    /// serves; 0 before it is first built.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// The number of candidate pairs.
+    pub fn candidates(&self) -> usize {
+        self.count
+    }
+
+    /// Rebuilds the list at `x` for `d` (`x` of length `2 n`, `n < 256`).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    fn rebuild(&mut self, d: &HertzDisks, x: &[f64]) {
+        let n = d.radii.len();
+        assert!(n < 256 && x.len() == 2 * n);
+        let skin = d.max_radius / 8.0;
+        self.rebuilds += 1;
+        self.radii.clone_from(&d.radii);
+        self.reference.clear();
+        self.reference.extend_from_slice(x);
+        self.reach = skin / 4.0;
+        self.codes.clear();
+        for i in 0..n {
+            let (xi, yi, ri) = (x[2 * i], x[2 * i + 1], d.radii[i] + skin);
+            for j in (i + 1)..n {
+                let dx = xi - x[2 * j];
+                let dy = yi - x[2 * j + 1];
+                let s = ri + d.radii[j];
+                if dx * dx + dy * dy < s * s {
+                    self.codes.push(((i << 8) | j) as u16);
+                }
+            }
+        }
+        self.count = self.codes.len();
+        let pad = self.codes.last().copied().unwrap_or(1);
+        while !self.codes.len().is_multiple_of(4) {
+            self.codes.push(pad);
+        }
+    }
+}
+
 /// One of the four walls of the box.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -491,6 +569,20 @@ impl Landscape for HertzDisks {
 
     fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
         self.energy_gradient_with(Kernel::preferred(), x, grad).0
+    }
+
+    /// With the AVX2 kernel ([`Kernel::preferred`]) below the cell list's size, the pair scan is
+    /// replaced by the list's candidates; otherwise [`Landscape::energy_gradient`].
+    fn energy_gradient_listed(&self, x: &[f64], grad: &mut [f64], list: &mut PairList) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if Kernel::preferred() == Kernel::Avx2 {
+            if let Some(e) = simd::evaluate_listed(self, x, grad, list) {
+                return e;
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = list;
+        self.energy_gradient(x, grad)
     }
 
     /// Pair blocks `+-(k_n u u^T - (f/r)(I - u u^T))` with `k_n = (5/4) kappa delta^(1/4)` and

@@ -7,7 +7,9 @@
 mod hertz;
 mod muller_brown;
 
-pub use hertz::{Contacts, HertzDisks, Kernel, SystemError, Wall, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS};
+pub use hertz::{
+    Contacts, HertzDisks, Kernel, PairList, SystemError, Wall, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS,
+};
 pub use muller_brown::MullerBrown;
 
 use nalgebra::DMatrix;
@@ -44,6 +46,14 @@ pub trait Landscape: Sync {
     /// Energy and gradient `grad E(x)` (written into `grad`, which has length `dim`).
     /// The force is `F = -grad E`.
     fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64;
+
+    /// [`Self::energy_gradient`], the same to the bit, helped by `list` where the landscape has a
+    /// pair search: a caller that evaluates a sequence of nearby configurations (an image of a
+    /// string, the stages of a descent) keeps one [`PairList`] for it. Ignored by default.
+    fn energy_gradient_listed(&self, x: &[f64], grad: &mut [f64], list: &mut PairList) -> f64 {
+        let _ = list;
+        self.energy_gradient(x, grad)
+    }
 
     /// Analytic Hessian `d^2 E / dx_a dx_b` (symmetric, `dim x dim`).
     fn hessian(&self, x: &[f64]) -> DMatrix<f64>;

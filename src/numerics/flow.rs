@@ -2,7 +2,7 @@
 //! minimum a state belongs to, against which the cheaper descents are checked.
 
 use super::minimize::Minimized;
-use crate::model::{max_abs, Landscape};
+use crate::model::{max_abs, Landscape, PairList};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// Dormand-Prince 5(4) tableau (nodes 0, 1/5, 3/10, 4/5, 8/9, 1, 1; the flow is autonomous).
@@ -132,9 +132,11 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
 ) -> Minimized {
     let n = x0.len();
     let mut x = x0.to_vec();
+    // The stages and steps stay close together: one pair list serves them.
+    let mut list = PairList::new();
     let mut k = vec![vec![0.0; n]; 7];
     let mut g = vec![0.0; n];
-    let mut energy = l.energy_gradient(&x, &mut g);
+    let mut energy = l.energy_gradient_listed(&x, &mut g, &mut list);
     // k holds the velocity -grad E.
     k[0].iter_mut().zip(&g).for_each(|(a, b)| *a = -b);
     let mut evals = 1u64;
@@ -156,7 +158,7 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
                 }
                 stage[a] = v;
             }
-            stage_energy = l.energy_gradient(&stage, &mut g);
+            stage_energy = l.energy_gradient_listed(&stage, &mut g, &mut list);
             evals += 1;
             k[s].iter_mut().zip(&g).for_each(|(a, b)| *a = -b);
         }
@@ -224,8 +226,9 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
 ) -> Minimized {
     let n = x0.len();
     let mut x = x0.to_vec();
+    let mut list = PairList::new();
     let mut g = vec![0.0; n];
-    let mut energy = l.energy_gradient(&x, &mut g);
+    let mut energy = l.energy_gradient_listed(&x, &mut g, &mut list);
     let (mut evals, mut hessians, mut steps) = (1u64, 0u64, 0u64);
     let mut h = 1e-3;
     let mut mid = vec![0.0; n];
@@ -279,7 +282,7 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
         for a in 0..n {
             mid[a] = x[a] + h * k1[a];
         }
-        l.energy_gradient(&mid, &mut g1);
+        l.energy_gradient_listed(&mid, &mut g1, &mut list);
         evals += 1;
         for a in 0..n {
             k2[a] = -g1[a] - 2.0 * k1[a];
@@ -296,7 +299,7 @@ pub fn stiff_flow_observed<L: Landscape + ?Sized>(
         let mut accepted = err <= 1.0;
         let mut next_energy = energy;
         if accepted {
-            next_energy = l.energy_gradient(&next, &mut g1);
+            next_energy = l.energy_gradient_listed(&next, &mut g1, &mut list);
             evals += 1;
             accepted = next_energy.is_finite() && max_abs(&g1).is_finite();
         }

@@ -2,7 +2,7 @@
 //! analytic Hessian.
 
 use super::linalg::{dot, spectrum};
-use crate::model::{max_abs, Landscape};
+use crate::model::{max_abs, Landscape, PairList};
 
 /// A minimisation's result and its cost.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -41,8 +41,9 @@ pub fn gradient_descent<L: Landscape + ?Sized>(
     let mut x = x0.to_vec();
     let mut g = vec![0.0; x.len()];
     let mut iterations = 0;
+    let mut list = PairList::new();
     loop {
-        let energy = l.energy_gradient(&x, &mut g);
+        let energy = l.energy_gradient_listed(&x, &mut g, &mut list);
         let max_force = max_abs(&g);
         let converged = max_force < ftol && energy.is_finite() && x.iter().all(|v| v.is_finite());
         if converged || iterations >= max_iter || !energy.is_finite() || !max_force.is_finite() {
@@ -105,8 +106,9 @@ pub fn fire<L: Landscape + ?Sized>(l: &L, x0: &[f64], p: FireParams, ftol: f64, 
     let (mut dt, mut alpha) = (p.dt, p.alpha0);
     let mut n_pos = 0u32;
     let mut iterations = 0;
+    let mut list = PairList::new();
     loop {
-        let energy = l.energy_gradient(&x, &mut g);
+        let energy = l.energy_gradient_listed(&x, &mut g, &mut list);
         let max_force = max_abs(&g);
         let converged = max_force < ftol && energy.is_finite() && x.iter().all(|v| v.is_finite());
         if converged || iterations >= max_iter || !energy.is_finite() || !max_force.is_finite() {

@@ -5,7 +5,7 @@
 //! length by linear interpolation after every step.
 
 use super::linalg::{dot, largest_eigenvalue, norm};
-use crate::model::{max_abs, Landscape};
+use crate::model::{max_abs, Landscape, PairList};
 
 /// Images of a string, each a coordinate vector.
 #[derive(Debug, Clone, PartialEq)]
@@ -287,6 +287,8 @@ pub fn climb<L: Landscape + ?Sized>(
     let (mut moved, mut next) = (images.clone(), images.clone());
     let mut cumulative = Vec::with_capacity(ns);
     let mut tau = vec![0.0; dim];
+    // One pair list per image: each moves a little per step.
+    let mut lists = vec![PairList::new(); ns];
     // |previous|^2, kept by the stability check (previous is zero until the first step).
     let mut previous_speed2 = 0.0_f64;
     energies[0] = l.energy(start);
@@ -301,7 +303,8 @@ pub fn climb<L: Landscape + ?Sized>(
     };
     loop {
         for j in 1..ns {
-            energies[j] = l.energy_gradient(images.image(j), &mut grads[j * dim..(j + 1) * dim]);
+            energies[j] =
+                l.energy_gradient_listed(images.image(j), &mut grads[j * dim..(j + 1) * dim], &mut lists[j]);
         }
         force_evals += (ns - 1) as u64;
         if energies.iter().any(|e| !e.is_finite()) {
@@ -449,9 +452,11 @@ pub fn relax<L: Landscape + ?Sized>(
     let mut energies = vec![0.0; ns];
     let mut grads = vec![0.0; ns * dim];
     let (mut iterations, mut force_evals) = (0u64, 0u64);
+    let mut lists = vec![PairList::new(); ns];
     loop {
         for j in 0..ns {
-            energies[j] = l.energy_gradient(images.image(j), &mut grads[j * dim..(j + 1) * dim]);
+            energies[j] =
+                l.energy_gradient_listed(images.image(j), &mut grads[j * dim..(j + 1) * dim], &mut lists[j]);
         }
         force_evals += ns as u64;
         if energies.iter().any(|e| !e.is_finite()) {

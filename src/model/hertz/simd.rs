@@ -8,7 +8,7 @@
 //! accessed length), the gathers (indices clamped to the slices) and the calls into the
 //! `#[target_feature(enable = "avx2")]` functions from [`evaluate`], after detecting AVX2.
 
-use super::{poison, HertzDisks, CELL_LIST_MIN_DISKS, COINCIDENT};
+use super::{poison, HertzDisks, PairList, CELL_LIST_MIN_DISKS, COINCIDENT};
 use std::arch::x86_64::*;
 
 /// Radii and finite coordinates (in magnitude) that the single-precision pair test handles, see
@@ -793,4 +793,69 @@ fn cells<const GRAD: bool>(
         }
     }
     Some((pair, walls::<GRAD>(radii, x, d.lx, d.ly, d.kappa, grad)))
+}
+
+/// Energy and gradient as [`evaluate`]`::<true>` computes them, from the candidate pairs of
+/// `list` (rebuilt first when `x` has left its reach, see [`PairList`]), or `None` where
+/// [`evaluate`] would hand the input back or the system is one of the cell list's.
+///
+/// The scan of [`pair_search`] is the cost the list saves: at the paper's 19 disks, 171 pairs
+/// tested for about 30 candidates. The candidates go through [`drain`], which tests each in f64
+/// again (a candidate that does not overlap adds `+0`) and sums in list order, the scalar code's
+/// order: the results are the same to the bit.
+pub(super) fn evaluate_listed(
+    d: &HertzDisks,
+    x: &[f64],
+    grad: &mut [f64],
+    list: &mut PairList,
+) -> Option<f64> {
+    let n = d.radii.len();
+    let radii_ok = d.min_radius >= F32_MIN_RADIUS && d.max_radius <= F32_MAX;
+    if n >= CELL_LIST_MIN_DISKS
+        || x.len() < 2 * n
+        || grad.len() < 2 * n
+        || !radii_ok
+        || !is_x86_feature_detected!("avx2")
+    {
+        return None;
+    }
+    grad.fill(0.0);
+    let (xs, grad) = (&x[..2 * n], &mut grad[..2 * n]);
+    // SAFETY: the CPU has AVX2 (detected above), all that `listed` requires.
+    let (pair, wall) = unsafe { listed(d, xs, grad, list) }?;
+    Some(d.kappa * (4.0 / 9.0 * pair + 0.5 * wall) + poison(x))
+}
+
+/// Pair and wall sums (see [`all_pairs`]) from the list's candidates, `None` for coordinates
+/// that [`f32_margin`] rejects (as [`all_pairs`] does).
+#[target_feature(enable = "avx2")]
+fn listed(d: &HertzDisks, x: &[f64], grad: &mut [f64], list: &mut PairList) -> Option<(f64, f64)> {
+    // A list is built only at coordinates that `f32_margin` accepts (finite or NaN, at most
+    // 2^20 in magnitude). One built at NaN serves nothing, so every `x` served is finite.
+    if !(list.radii == d.radii && within(x, &list.reference, list.reach)) {
+        f32_margin(x)?;
+        list.rebuild(d, x);
+    }
+    let mut pair = 0.0;
+    drain::<true>(x, &d.radii, d.kappa, &list.codes, list.count, &mut pair, grad);
+    Some((pair, walls::<true>(&d.radii, x, d.lx, d.ly, d.kappa, grad)))
+}
+
+/// Whether every `|x_k - y_k| <= reach` (false when a difference is NaN, or the lengths differ).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn within(x: &[f64], y: &[f64], reach: f64) -> bool {
+    if x.len() != y.len() {
+        return false;
+    }
+    let abs = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+    let h = _mm256_set1_pd(reach);
+    let mut ok = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    let mut t = 0;
+    while t + 4 <= x.len() {
+        let d = _mm256_and_pd(_mm256_sub_pd(load4(x, t), load4(y, t)), abs);
+        ok = _mm256_and_pd(ok, _mm256_cmp_pd::<_CMP_LE_OQ>(d, h));
+        t += 4;
+    }
+    _mm256_movemask_pd(ok) == 0b1111 && x[t..].iter().zip(&y[t..]).all(|(a, b)| (a - b).abs() <= reach)
 }
