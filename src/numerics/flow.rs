@@ -144,6 +144,7 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
     let mut steps = 0u64;
     let mut stage = vec![0.0; n];
     let mut next = vec![0.0; n];
+    let mut estimate = vec![0.0; n];
     // The energy at the last stage, which is the next state (FSAL).
     let mut stage_energy = energy;
     loop {
@@ -151,22 +152,27 @@ pub fn gradient_flow_observed<L: Landscape + ?Sized>(
             return stopped(x, energy, &k[0], ftol, (steps, evals, 0));
         }
         for s in 1..7 {
-            for a in 0..n {
-                let mut v = x[a];
-                for (r, kr) in k.iter().enumerate().take(s) {
-                    v += h * A[s][r] * kr[a];
-                }
-                stage[a] = v;
+            // `x + sum_r (h A[s][r]) k[r]`, each coordinate summed in the order of `r`, one pass
+            // over the coordinates per term.
+            stage.copy_from_slice(&x);
+            for (r, kr) in k.iter().enumerate().take(s) {
+                let c = h * A[s][r];
+                stage.iter_mut().zip(kr).for_each(|(v, ka)| *v += c * ka);
             }
             stage_energy = l.energy_gradient_listed(&stage, &mut g, &mut list);
             evals += 1;
             k[s].iter_mut().zip(&g).for_each(|(a, b)| *a = -b);
         }
         // The last stage is the fifth-order solution (FSAL): `stage` holds x + h sum A[6] k.
+        // The error `h sum_s E[s] k[s]`, each coordinate summed in the order of `s` from the
+        // start of a float `sum` (the same bits as summing per coordinate), one pass per term.
+        estimate.fill(std::iter::empty::<f64>().sum());
+        for (es, ks) in E.iter().zip(&k) {
+            estimate.iter_mut().zip(ks).for_each(|(e, ka)| *e += es * ka);
+        }
         let mut err = 0.0_f64;
         for a in 0..n {
-            let e: f64 = (0..7).map(|s| E[s] * k[s][a]).sum::<f64>() * h;
-            err = err.max(scaled_error(e, x[a], stage[a], atol, rtol));
+            err = err.max(scaled_error(estimate[a] * h, x[a], stage[a], atol, rtol));
         }
         tracing::trace!(h, err, "dopri step");
         if err <= 1.0 {
