@@ -590,44 +590,110 @@ fn bit_identical_other_systems() {
     }
 }
 
+/// Whether `energy_gradient_listed` uses its list here (the AVX2 kernel runs and is preferred).
+fn lists_used() -> bool {
+    avx2() && Kernel::preferred() == Kernel::Avx2
+}
+
+/// Two disks of radius 0.2 in a 2 x 2 box: a list built at `x0` serves `moved(reach)` (of the
+/// list's own reach), where energy and gradient must be the reference's. The energy there and the
+/// list's candidates.
+fn served_pair(x0: [f64; 4], moved: impl Fn(f64) -> [f64; 4]) -> (f64, usize) {
+    let d = HertzDisks::new(vec![PAIR_RADIUS, PAIR_RADIUS], 2.0, 2.0, 1.0).unwrap();
+    let mut list = PairList::new();
+    let (mut g, mut g_ref) = (vec![0.0; 4], vec![0.0; 4]);
+    d.energy_gradient_listed(&x0, &mut g, &mut list);
+    let x = moved(list.reach());
+    let e_ref = sys(&d).energy_gradient(&x, &mut g_ref);
+    let e = d.energy_gradient_listed(&x, &mut g, &mut list);
+    assert_eq!(list.rebuilds(), 1, "the moved point is served by the first list");
+    assert_eq!((e.to_bits(), bits(&g)), (e_ref.to_bits(), bits(&g_ref)));
+    (e, list.candidates())
+}
+
+const PAIR_RADIUS: f64 = 0.2;
+
 /// A pair just outside contact when the list is built comes into contact within its reach: the
-/// list must hold it. Two disks of radius `R` at distance `2 R + skin / 2` (`skin = R / 8`, reach
-/// `skin / 4`) each move by the reach towards the other, closing the gap by `skin / 2` to 0 and
-/// then past it by a margin inside the reach.
+/// list must hold it. Two disks of radius `R` at distance `2 R + 0.4 skin` (`skin = R / 8`, reach
+/// `skin / 4`) each move by 0.99 of the reach towards the other in both coordinates: they overlap.
 #[test]
 fn pair_list_holds_pairs_that_come_into_contact() {
-    if !avx2() {
+    if !lists_used() {
         return;
     }
-    let radius = 0.2;
-    let d = HertzDisks::new(vec![radius, radius], 2.0, 1.0, 1.0).unwrap();
-    let r = sys(&d);
-    let skin = radius / 8.0;
-    let mut list = PairList::new();
-    let mut g = vec![0.0; 4];
-    let x0 = [0.5, 0.5, 0.5 + 2.0 * radius + 0.4 * skin, 0.5];
-    assert_eq!(d.energy_gradient_listed(&x0, &mut g, &mut list), 0.0);
-    assert_eq!(list.reach(), skin / 4.0);
-    let step = 0.99 * list.reach();
-    let x = [x0[0] + step, 0.5 + step, x0[2] - step, 0.5 - step];
-    let mut g_ref = vec![0.0; 4];
-    let e_ref = r.energy_gradient(&x, &mut g_ref);
-    assert!(e_ref > 0.0, "the disks overlap after the move");
-    assert_eq!(
-        d.energy_gradient_listed(&x, &mut g, &mut list).to_bits(),
-        e_ref.to_bits()
+    let skin = PAIR_RADIUS / 8.0;
+    let x0 = [0.5, 0.5, 0.5 + 2.0 * PAIR_RADIUS + 0.4 * skin, 0.5];
+    let (e, candidates) = served_pair(x0, |reach| {
+        assert_eq!(reach, skin / 4.0);
+        let m = 0.99 * reach;
+        [x0[0] + m, 0.5 + m, x0[2] - m, 0.5 - m]
+    });
+    assert!(e > 0.0, "the disks overlap after the move");
+    assert_eq!(candidates, 1);
+}
+
+/// The worst case of the reach: two disks on a diagonal just beyond the list's threshold
+/// (distance `(2 R + skin)(1 + 1e-9)`, so not listed) each move by all but `1e-12` of the reach
+/// in both coordinates towards the other, closing the gap by `2 sqrt(2) reach = 0.71 skin`. The
+/// list serves the point without the pair, which must not overlap: a reach of `skin / 2` or more
+/// would let it.
+#[test]
+fn pair_list_reach_is_safe_in_the_worst_case() {
+    if !lists_used() {
+        return;
+    }
+    let skin = PAIR_RADIUS / 8.0;
+    let offset = (2.0 * PAIR_RADIUS + skin) * (1.0 + 1e-9) / 2f64.sqrt();
+    let x0 = [0.6, 0.6, 0.6 + offset, 0.6 + offset];
+    let (e, candidates) = served_pair(x0, |reach| {
+        let m = reach * (1.0 - 1e-12);
+        [x0[0] + m, x0[1] + m, x0[2] - m, x0[3] - m]
+    });
+    assert_eq!(candidates, 0, "the pair is just outside the list");
+    assert_eq!(e, 0.0, "the disks still do not overlap");
+}
+
+/// One list used by turns for two 19-disk systems with other radii, at the same points: each
+/// system's results, as the list is rebuilt for the other's radii.
+#[test]
+fn pair_list_is_rebuilt_for_other_radii() {
+    let (a, b) = (
+        HertzDisks::paper(),
+        HertzDisks::new(vec![0.125; 19], 1.0, 1.0, 1.0).unwrap(),
     );
-    assert_eq!(bits(&g), bits(&g_ref));
-    assert_eq!(
-        (list.rebuilds(), list.candidates()),
-        (1, 1),
-        "served by the first list"
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut list = PairList::new();
+    let mut differ = 0;
+    for round in 0..50u64 {
+        let x = configuration(&a, 0, 0, rng.gen());
+        for (k, d) in [&a, &b, &a].into_iter().enumerate() {
+            let (mut g, mut g_ref) = (vec![0.0; 38], vec![0.0; 38]);
+            let e_ref = sys(d).energy_gradient(&x, &mut g_ref);
+            let e = d.energy_gradient_listed(&x, &mut g, &mut list);
+            assert_eq!(
+                (e.to_bits(), bits(&g)),
+                (e_ref.to_bits(), bits(&g_ref)),
+                "round {round}, system {k}"
+            );
+            if lists_used() {
+                assert_eq!(
+                    list.rebuilds(),
+                    3 * round + k as u64 + 1,
+                    "round {round}, system {k}"
+                );
+            }
+        }
+        differ += usize::from(b.contacts(&x).pairs != a.contacts(&x).pairs);
+    }
+    assert!(
+        differ > 25,
+        "the two systems' contacts differ at only {differ} of 50 points"
     );
 }
 
-/// A list follows random walks of random configurations (steps of a tenth of the reach, so that
-/// it serves many points between rebuilds), handed from one system to the next (two of them of
-/// 19 disks with other radii), which rebuilds it; every point against the reference.
+/// One list follows random walks of random configurations of systems of 19 to 95 disks (steps of
+/// a tenth of the reach, so that it serves many points between rebuilds); every point against
+/// the reference.
 #[test]
 fn pair_list_follows_random_walks() {
     let mut walks = 0;
@@ -657,7 +723,7 @@ fn pair_list_follows_random_walks() {
                 assert_eq!(e.to_bits(), e_ref.to_bits());
                 assert_eq!(bits(&g), bits(&g_ref));
             }
-            if takes(d, &x, true) {
+            if takes(d, &x, true) && lists_used() {
                 walks += 1;
                 let builds = list.rebuilds() - before;
                 assert!(builds >= 1, "a new system must rebuild the list");
@@ -666,7 +732,7 @@ fn pair_list_follows_random_walks() {
         }
     }
     assert!(
-        !avx2() || (walks > 40 && served > walks * 150),
+        !lists_used() || (walks > 40 && served > walks * 150),
         "{walks} walks, {served} points served"
     );
 }

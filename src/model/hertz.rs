@@ -36,16 +36,19 @@ pub struct Contacts {
 /// configurations (an image of a string, a descent).
 ///
 /// A list built at `y` holds, in the scalar search's order (`i < j`, lexicographic), the pairs
-/// with `|y_i - y_j|^2 < (R_i + R_j + skin)^2` (as computed), `skin = max R / 4`. It serves every
-/// `x` with `|x_k - y_k| <= reach = skin / 4` for all coordinates `k`, and is rebuilt at `x`
-/// otherwise. Why no overlap is missed: a pair left out has `|y_i - y_j| >= (R_i + R_j +
-/// skin)(1 - 4u)` (`u = 2^-53`; each f64 operation is off by a relative `u` at most), each disk
-/// moved by at most `sqrt(2) reach`, so `|x_i - x_j| >= R_i + R_j + skin (1 - sqrt(2) / 2) - 4u
-/// (R_i + R_j + skin) > (R_i + R_j)(1 + 4u)`, above what the f64 test `r2 < s^2` can pass.
-/// Coordinates' magnitude does not enter: differences of f64 numbers are off by a relative `u`.
+/// with `|y_i - y_j|^2 < (R_i + R_j + skin)^2` (as computed), `skin = max R / 8`. It serves every
+/// `x` with `|x_k - y_k| <= reach = skin / 4` for all coordinates `k` (as computed), and is
+/// rebuilt at `x` otherwise. Why no overlap is missed: with `u = 2^-53`, each f64 operation off
+/// by a relative `u` at most, and a loose `8u` for each chain of them, a pair left out has
+/// `|y_i - y_j| >= (R_i + R_j + skin)(1 - 8u)`; each disk moved by at most `sqrt(2) reach (1 +
+/// 8u)`, so `|x_i - x_j| >= R_i + R_j + skin (1 - sqrt(2) / 2) - 8u (R_i + R_j + 2 skin)`, which
+/// is above `(R_i + R_j)(1 + 8u)`, beyond what the f64 test `r2 < s^2` can pass, by about `0.29
+/// skin` against rounding of at most `300u skin` (as `R_i + R_j <= 16 skin`). The coordinates'
+/// magnitude does not enter: a difference of f64 numbers is off by a relative `u`.
 ///
-/// A list remembers the radii it was built for and is rebuilt for another system. The AVX2
-/// kernel uses it for systems below the cell list's size; elsewhere it is ignored.
+/// A list remembers the radii it was built for and is rebuilt for other radii (the box and
+/// `kappa` do not enter it). The AVX2 kernel uses it for systems below the cell list's size;
+/// elsewhere it is ignored.
 #[derive(Debug, Clone, Default)]
 pub struct PairList {
     radii: Vec<f64>,
@@ -102,7 +105,8 @@ impl PairList {
             }
         }
         self.count = self.codes.len();
-        let pad = self.codes.last().copied().unwrap_or(1);
+        // (An empty list needs no padding.)
+        let pad = self.codes.last().copied().unwrap_or(0);
         while !self.codes.len().is_multiple_of(4) {
             self.codes.push(pad);
         }

@@ -287,7 +287,8 @@ pub fn climb<L: Landscape + ?Sized>(
     let (mut moved, mut next) = (images.clone(), images.clone());
     let mut cumulative = Vec::with_capacity(ns);
     let mut tau = vec![0.0; dim];
-    // One pair list per image: each moves a little per step.
+    // One pair list per image: each moves a little per step. (The first, the fixed start, only
+    // ever needs its energy: its list stays empty.)
     let mut lists = vec![PairList::new(); ns];
     // |previous|^2, kept by the stability check (previous is zero until the first step).
     let mut previous_speed2 = 0.0_f64;

@@ -796,8 +796,11 @@ fn cells<const GRAD: bool>(
 }
 
 /// Energy and gradient as [`evaluate`]`::<true>` computes them, from the candidate pairs of
-/// `list` (rebuilt first when `x` has left its reach, see [`PairList`]), or `None` where
-/// [`evaluate`] would hand the input back or the system is one of the cell list's.
+/// `list` (rebuilt first when `x` has left its reach, see [`PairList`]), or `None` for the cell
+/// list's systems, for radii the kernel does not take, and where a rebuild is due at coordinates
+/// that [`evaluate`] hands back. (A list built at coordinates up to `2^20` in magnitude serves
+/// points up to its reach beyond, which [`evaluate`] would hand back: the f64 test and sums need
+/// no such bound, only the single-precision scan does.)
 ///
 /// The scan of [`pair_search`] is the cost the list saves: at the paper's 19 disks, 171 pairs
 /// tested for about 30 candidates. The candidates go through [`drain`], which tests each in f64
