@@ -4,7 +4,8 @@
 //! `cargo bench --bench scaling` (about 9-10 minutes on 2 cores by default). Prints a table and
 //! writes `target/scaling/scaling.json`. For each N and packing fraction it measures:
 //!
-//! - the time of one force evaluation (energy + gradient) at a jammed minimum,
+//! - the time of one force evaluation (energy + gradient) at a jammed minimum, with a pair list
+//!   as strings and descents evaluate (`Landscape::energy_gradient_listed`),
 //! - the time of one dense Hessian plus its eigendecomposition (`numerics::linalg::spectrum`),
 //!   which fast mode uses in every P-RFO step, every Newton polish and in the jamming analysis,
 //!   and plus the count of its negative modes (`linalg::count_below`), which every hand-off test
@@ -54,7 +55,7 @@ use hydra_batch::explore::{
     characterise, connect, find_minimum, random_configuration, run_string, string_seed, Method,
     MinimizeParams, MinimumState, Outcome,
 };
-use hydra_batch::model::{HertzDisks, Landscape};
+use hydra_batch::model::{HertzDisks, Landscape, PairList};
 use hydra_batch::numerics::jamming::Label;
 use hydra_batch::numerics::linalg::{count_below, spectrum};
 use serde_json::{json, Value};
@@ -210,7 +211,10 @@ fn child(spec: &str) {
 
     // Unit costs at the minimum.
     let mut g = vec![0.0; disks.dim()];
-    let eval_ns = ns_per_call(|| disks.energy_gradient(black_box(&start.coords), &mut g));
+    // As strings and descents evaluate: with a pair list (below the cell list's 96 disks; from
+    // there on the list is not used).
+    let mut list = PairList::new();
+    let eval_ns = ns_per_call(|| disks.energy_gradient_listed(black_box(&start.coords), &mut g, &mut list));
     let hessian_s = best_seconds(0.5, || disks.hessian(black_box(&start.coords)));
     let spectrum_s = best_seconds(0.5, || spectrum(disks.hessian(&start.coords)).values[0]) - hessian_s;
     let values_only_s =
