@@ -217,6 +217,7 @@ mod tests {
             "converged",
             "coords",
             "descent_force_evals",
+            "descent_hessian_evals",
             "descent_iterations",
             "descent_seconds",
             "duplicate_of_string",

@@ -384,14 +384,18 @@ fn report_of_a_hydra_and_a_random_store_draws_fig2_and_fig7ab() {
 
 #[test]
 fn report_reads_a_store_from_before_random_sampling() {
-    // A schema-2 store has no minima.sample column; a report opens it read-only (no migration).
+    // A schema-2 store has no minima.sample and no edges.descent_hessian_evals column; a report
+    // opens it read-only (no migration) and reads its edges without Hessians.
     let dir = tempfile::tempdir().unwrap();
     let old = dir.path().join("old.db");
     std::fs::copy(store(), &old).unwrap();
     {
         let conn = Connection::open(&old).unwrap();
-        conn.execute_batch("ALTER TABLE minima DROP COLUMN sample; PRAGMA user_version = 2;")
-            .unwrap();
+        conn.execute_batch(
+            "ALTER TABLE minima DROP COLUMN sample; ALTER TABLE edges DROP COLUMN descent_hessian_evals;
+             PRAGMA user_version = 2;",
+        )
+        .unwrap();
     }
     let before = digest(&old);
     let out = dir.path().join("report");

@@ -321,6 +321,9 @@ struct Facts {
     force_evals: i64,
     /// Rows whose log10 column is NULL although the value is positive (written before v2).
     null_log10: i64,
+    /// Edges without descent Hessians (written before v4); the others' sum.
+    null_descent_hessians: i64,
+    descent_hessians: i64,
     /// Edges into an already known minimum whose barrier_backward is not exactly
     /// E(saddle) - E(to_minimum) (see `bug_barrier_backward_...`); recorded, not asserted.
     inexact_backward: Vec<String>,
@@ -667,6 +670,16 @@ fn check_invariants(db: &Path) -> Facts {
         assert_eq!(facts.attempts, facts.explored * k);
     }
     facts.force_evals += int(&c, "SELECT COALESCE(SUM(descent_force_evals), 0) FROM edges");
+    facts.null_descent_hessians = int(
+        &c,
+        "SELECT COUNT(*) FROM edges WHERE descent_hessian_evals IS NULL",
+    );
+    facts.descent_hessians = int(&c, "SELECT COALESCE(SUM(descent_hessian_evals), 0) FROM edges");
+    assert_eq!(
+        int(&c, "SELECT COUNT(*) FROM edges WHERE descent_hessian_evals < 0"),
+        0,
+        "negative descent Hessians"
+    );
 
     // The views answer and agree with the tables.
     assert_eq!(int(&c, "SELECT COUNT(*) FROM barriers"), facts.edges);
@@ -898,6 +911,10 @@ fn end_to_end(job_path: &Path, workers: &str) -> (tempfile::TempDir, PathBuf, Fa
 
     let facts = check_invariants(&db);
     assert_eq!(facts.null_log10, 0, "a fresh store has every log10");
+    assert_eq!(
+        facts.null_descent_hessians, 0,
+        "a fresh store has every edge's descent Hessians"
+    );
     let job = stored_job(&open_ro(&db));
     let budget = job.explored_minima as i64;
 
@@ -1023,7 +1040,7 @@ fn schema_of(db: &Path) -> (i64, Vec<String>, Vec<String>) {
 }
 
 /// Turn a current store into what schema version 1 wrote: no views, no log10 columns, no sample
-/// column (migration 3).
+/// column (migration 3), no descent Hessians (migration 4).
 fn downgrade_to_v1(db: &Path) {
     let c = Connection::open(db).unwrap();
     c.execute_batch(
@@ -1033,6 +1050,7 @@ fn downgrade_to_v1(db: &Path) {
          ALTER TABLE edges DROP COLUMN log10_barrier_forward;
          ALTER TABLE edges DROP COLUMN log10_barrier_backward;
          ALTER TABLE minima DROP COLUMN sample;
+         ALTER TABLE edges DROP COLUMN descent_hessian_evals;
          PRAGMA user_version = 1;",
     )
     .unwrap();
@@ -1059,7 +1077,7 @@ fn migrations() {
 
     // An empty (just initialised) store: current schema, ours, views answer.
     let fresh = init_store(dir.path(), &tiny, "fresh.db");
-    assert_eq!(SCHEMA_VERSION, 3);
+    assert_eq!(SCHEMA_VERSION, 4);
     assert_eq!(schema_of(&fresh), current_schema());
     assert_eq!(int(&open_ro(&fresh), "PRAGMA application_id"), APPLICATION_ID);
     for view in VIEWS {
@@ -1082,7 +1100,7 @@ fn migrations() {
     );
     assert!(
         out.stderr
-            .contains("this store has schema version 1, older than this program's 3"),
+            .contains("this store has schema version 1, older than this program's 4"),
         "{}",
         out.stderr
     );
@@ -1118,6 +1136,11 @@ fn migrations() {
         "1",
     ]);
     assert_eq!(out.code, Some(3), "{}", out.stderr);
+    let edges_before = int(&open_ro(&mid), "SELECT COUNT(*) FROM edges");
+    assert!(
+        edges_before > 0,
+        "the first minimum's edges are stored before the migration"
+    );
     downgrade_to_v1(&mid);
     ok(&["resume", "--db", s(&mid), "--workers", "2", "--quiet"]);
     assert_eq!(schema_of(&mid), current_schema(), "after resume on a v1 store");
@@ -1126,7 +1149,21 @@ fn migrations() {
         &network(&mid),
         "v1 store resumed vs fresh store",
     );
-    check_invariants(&mid);
+    // Migration 4 leaves the descent Hessians of the edges stored before it NULL, and the edges
+    // after it have them as a store that was never old has.
+    let (mid_facts, fresh_facts) = (check_invariants(&mid), check_invariants(&fresh));
+    assert_eq!(mid_facts.null_descent_hessians, edges_before, "{mid_facts:?}");
+    assert_eq!(fresh_facts.null_descent_hessians, 0, "{fresh_facts:?}");
+    let after: i64 = int(
+        &open_ro(&mid),
+        &format!("SELECT COALESCE(SUM(descent_hessian_evals), 0) FROM edges WHERE id > {edges_before}"),
+    );
+    let fresh_after: i64 = int(
+        &open_ro(&fresh),
+        &format!("SELECT COALESCE(SUM(descent_hessian_evals), 0) FROM edges WHERE id > {edges_before}"),
+    );
+    assert_eq!(after, fresh_after, "descent Hessians after the migration");
+    assert!(fresh_facts.descent_hessians > 0, "{fresh_facts:?}");
     eprintln!("migrations: {:.1} s", t.elapsed().as_secs_f64());
 }
 

@@ -307,6 +307,7 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
                         "one_transition_cuts": c.one_transition_cuts,
                         "descent_iterations": c.iterations,
                         "descent_force_evals": c.force_evals,
+                        "descent_hessian_evals": c.hessian_evals,
                         "descent_seconds": c.seconds,
                         "path_energies": c.path_energies,
                     }),

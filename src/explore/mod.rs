@@ -463,7 +463,8 @@ pub struct Connection {
     pub path_energies: Vec<f64>,
     pub iterations: u64,
     pub force_evals: u64,
-    /// Hessians of both descents: ROS2's steps and the Newton polishes (not in the store).
+    /// Hessians of both descents: ROS2's factorisations and the Newton polishes
+    /// (`edges.descent_hessian_evals`).
     pub hessian_evals: u64,
     pub seconds: f64,
 }

@@ -204,7 +204,7 @@ const NODE_ATTRS: [(&str, &str); 14] = [
     ("coords", "string"),
 ];
 
-const EDGE_ATTRS: [(&str, &str); 15] = [
+const EDGE_ATTRS: [(&str, &str); 16] = [
     ("edge", "long"),
     ("saddle", "long"),
     ("saddle_energy", "double"),
@@ -220,6 +220,7 @@ const EDGE_ATTRS: [(&str, &str); 15] = [
     ("far_converged", "boolean"),
     ("descent_iterations", "long"),
     ("descent_force_evals", "long"),
+    ("descent_hessian_evals", "long"),
 ];
 
 /// A node's attribute values (absent ones left out: the start has no parent, a floppy minimum
@@ -278,6 +279,10 @@ fn edge_values(net: &Network, e: &EdgeRow) -> Vec<(&'static str, Value)> {
         ("descent_iterations", Value::Long(e.descent_iterations as i64)),
         ("descent_force_evals", Value::Long(e.descent_force_evals as i64)),
     ]);
+    // (None in a store from before schema 4.)
+    if let Some(h) = e.descent_hessian_evals {
+        v.push(("descent_hessian_evals", Value::Long(h as i64)));
+    }
     v
 }
 

@@ -385,6 +385,7 @@ fn explore_loop(
                 one_transition_cuts: c.one_transition_cuts,
                 descent_iterations: c.iterations,
                 descent_force_evals: c.force_evals,
+                descent_hessian_evals: Some(c.hessian_evals),
                 path: c.path.clone(),
                 path_energies: c.path_energies.clone(),
             });

@@ -147,6 +147,9 @@ pub struct EdgeRow {
     pub one_transition_cuts: u64,
     pub descent_iterations: u64,
     pub descent_force_evals: u64,
+    /// Hessians of both descents (the stiff integrator's and the Newton polishes'); None for an
+    /// edge stored before schema 4.
+    pub descent_hessian_evals: Option<u64>,
     pub path: Vec<Vec<f64>>,
     pub path_energies: Vec<f64>,
 }
@@ -875,8 +878,9 @@ impl Store {
                 .prepare_cached(
                     "INSERT INTO edges (id, from_minimum, saddle, to_minimum, barrier_forward, barrier_backward,
                          near_is_start, far_converged, one_transition_cuts, descent_iterations,
-                         descent_force_evals, path, path_energies, log10_barrier_forward, log10_barrier_backward)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                         descent_force_evals, path, path_energies, log10_barrier_forward, log10_barrier_backward,
+                         descent_hessian_evals)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
                 )
                 .map_err(e)?;
             for d in &x.edges {
@@ -896,6 +900,7 @@ impl Store {
                     json_vec(&d.path_energies),
                     log10(d.barrier_forward),
                     log10(d.barrier_backward),
+                    d.descent_hessian_evals.map(|v| v as i64),
                 ])
                 .map_err(e)?;
             }
@@ -1089,19 +1094,27 @@ impl Store {
         })
     }
 
+    /// Whether `table` has the column `column` (a store opened read-only is not migrated, so an
+    /// old one lacks the columns of later schemas).
+    fn has_column(&self, table: &str, column: &str) -> Result<bool> {
+        self.conn
+            .query_row(
+                "SELECT COUNT(*) > 0 FROM pragma_table_info(?1) WHERE name = ?2",
+                params![table, column],
+                |r| r.get(0),
+            )
+            .map_err(self.err())
+    }
+
     /// Every minimum in id order. `queue` is true when the minimum is on the to-explore list (in
     /// any state); [`Store::report_queue_states`] gives the state. A store older than schema 3
     /// (opened read-only, so not migrated) has no `sample` column: its minima have none.
     pub fn report_minima(&self) -> Result<Vec<MinimumRow>> {
-        let has_sample: bool = self
-            .conn
-            .query_row(
-                "SELECT COUNT(*) > 0 FROM pragma_table_info('minima') WHERE name = 'sample'",
-                [],
-                |r| r.get(0),
-            )
-            .map_err(self.err())?;
-        let sample = if has_sample { "m.sample" } else { "NULL" };
+        let sample = if self.has_column("minima", "sample")? {
+            "m.sample"
+        } else {
+            "NULL"
+        };
         let mut st = self
             .conn
             .prepare(&format!(
@@ -1191,16 +1204,22 @@ impl Store {
     }
 
     /// Every edge in id order, with its path energies but without its path images (`path` is
-    /// empty: [`Store::report_edge_path`] reads one edge's images).
+    /// empty: [`Store::report_edge_path`] reads one edge's images). A store older than schema 4
+    /// (opened read-only) has no descent Hessians: its edges have none.
     pub fn report_edges(&self) -> Result<Vec<EdgeRow>> {
+        let hessians = if self.has_column("edges", "descent_hessian_evals")? {
+            "descent_hessian_evals"
+        } else {
+            "NULL"
+        };
         let mut st = self
             .conn
-            .prepare(
+            .prepare(&format!(
                 "SELECT id, from_minimum, saddle, to_minimum, barrier_forward, barrier_backward, near_is_start,
                         far_converged, one_transition_cuts, descent_iterations, descent_force_evals,
-                        path_energies
-                 FROM edges ORDER BY id",
-            )
+                        path_energies, {hessians}
+                 FROM edges ORDER BY id"
+            ))
             .map_err(self.err())?;
         let count = |v: i64| v.max(0) as u64;
         let rows = st
@@ -1217,6 +1236,7 @@ impl Store {
                     one_transition_cuts: count(r.get(8)?),
                     descent_iterations: count(r.get(9)?),
                     descent_force_evals: count(r.get(10)?),
+                    descent_hessian_evals: r.get::<_, Option<i64>>(12)?.map(count),
                     path: Vec::new(),
                     path_energies: Vec::new(),
                 };

@@ -12,6 +12,7 @@ const MIGRATIONS: &[&str] = &[
     include_str!("../../migrations/0001_init.sql"),
     include_str!("../../migrations/0002_views.sql"),
     include_str!("../../migrations/0003_random.sql"),
+    include_str!("../../migrations/0004_descent_hessians.sql"),
 ];
 
 /// The schema version this program writes.
