@@ -235,6 +235,15 @@ fn report_draws_every_figure_as_png_and_svg_with_a_page_and_a_summary() {
             "SELECT (SELECT SUM(force_evals) FROM string_attempts) + (SELECT SUM(descent_force_evals) FROM edges)"
         )
     );
+    assert_eq!(
+        st["hessian_evals"]["strings"],
+        sql_count(db, "SELECT SUM(hessian_evals) FROM string_attempts")
+    );
+    assert_eq!(
+        st["hessian_evals"]["descents"],
+        sql_count(db, "SELECT SUM(descent_hessian_evals) FROM edges")
+    );
+    assert!(st["hessian_evals"]["descents"].as_i64().unwrap() > 0);
     assert!(st["run_seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(digest(db), before, "the report wrote into the store");
 }
@@ -404,6 +413,11 @@ fn report_reads_a_store_from_before_random_sampling() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["stores"][0]["sampling"], "hydra");
+    assert!(
+        summary["stores"][0]["hessian_evals"]["descents"].is_null(),
+        "edges without descent Hessians sum to none"
+    );
+    assert!(summary["stores"][0]["hessian_evals"]["strings"].as_i64().unwrap() > 0);
     assert_eq!(digest(&old), before, "the report migrated or wrote the store");
 }
 

@@ -96,6 +96,7 @@ pub struct OutcomeCount {
     pub outcome: String,
     pub strings: i64,
     pub force_evals: i64,
+    pub hessian_evals: i64,
     pub seconds: f64,
 }
 
@@ -143,11 +144,12 @@ impl Network {
             outcomes: store
                 .report_outcomes()?
                 .into_iter()
-                .map(|(outcome, strings, force_evals, seconds)| OutcomeCount {
-                    outcome,
-                    strings,
-                    force_evals,
-                    seconds,
+                .map(|o| OutcomeCount {
+                    outcome: o.outcome,
+                    strings: o.strings,
+                    force_evals: o.force_evals,
+                    hessian_evals: o.hessian_evals,
+                    seconds: o.seconds,
                 })
                 .collect(),
             states: store.report_queue_states()?.into_iter().collect(),
@@ -350,6 +352,14 @@ pub struct ForceEvals {
     pub total: i64,
 }
 
+/// Hessians computed: by the strings (hand-off tests, refinements) and by the descents (None when
+/// an edge was stored before schema 4 recorded them).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct HessianEvals {
+    pub strings: i64,
+    pub descents: Option<i64>,
+}
+
 /// The numbers of one store, as `summary.json` and the page give them.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StoreSummary {
@@ -392,6 +402,7 @@ pub struct StoreSummary {
     pub string_attempts: i64,
     pub outcomes: Vec<OutcomeCount>,
     pub force_evals: ForceEvals,
+    pub hessian_evals: HessianEvals,
     /// Wall-clock seconds of the runs and resumes.
     pub run_seconds: f64,
     /// Seconds spent exploring minima (sum over explored minima; more than the wall clock
@@ -406,6 +417,11 @@ impl StoreSummary {
         let (self_loops, repeated_edges) = net.self_loops_and_repeats();
         let string_evals: i64 = net.outcomes.iter().map(|o| o.force_evals).sum();
         let descent_evals: i64 = net.edges.iter().map(|e| e.descent_force_evals as i64).sum();
+        let descent_hessians: Option<i64> = net
+            .edges
+            .iter()
+            .map(|e| e.descent_hessian_evals.map(|h| h as i64))
+            .sum();
         StoreSummary {
             index,
             path: net.path.display().to_string(),
@@ -438,6 +454,10 @@ impl StoreSummary {
                 strings: string_evals,
                 descents: descent_evals,
                 total: string_evals + descent_evals,
+            },
+            hessian_evals: HessianEvals {
+                strings: net.outcomes.iter().map(|o| o.hessian_evals).sum(),
+                descents: descent_hessians,
             },
             run_seconds: net.run_seconds,
             explore_seconds: c.explore_seconds,

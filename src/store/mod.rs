@@ -154,6 +154,16 @@ pub struct EdgeRow {
     pub path_energies: Vec<f64>,
 }
 
+/// The string attempts of one outcome, summed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutcomeRow {
+    pub outcome: String,
+    pub strings: i64,
+    pub force_evals: i64,
+    pub hessian_evals: i64,
+    pub seconds: f64,
+}
+
 /// A string attempt row.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AttemptRow {
@@ -1281,16 +1291,25 @@ impl Store {
 
     /// How every string attempt ended: (outcome, strings, force evaluations, seconds), most
     /// frequent first.
-    pub fn report_outcomes(&self) -> Result<Vec<(String, i64, i64, f64)>> {
+    pub fn report_outcomes(&self) -> Result<Vec<OutcomeRow>> {
         let mut st = self
             .conn
             .prepare(
-                "SELECT outcome, COUNT(*), COALESCE(SUM(force_evals), 0), COALESCE(SUM(seconds), 0.0)
+                "SELECT outcome, COUNT(*), COALESCE(SUM(force_evals), 0), COALESCE(SUM(hessian_evals), 0),
+                        COALESCE(SUM(seconds), 0.0)
                  FROM string_attempts GROUP BY outcome ORDER BY COUNT(*) DESC, outcome",
             )
             .map_err(self.err())?;
         let rows = st
-            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+            .query_map([], |r| {
+                Ok(OutcomeRow {
+                    outcome: r.get(0)?,
+                    strings: r.get(1)?,
+                    force_evals: r.get(2)?,
+                    hessian_evals: r.get(3)?,
+                    seconds: r.get(4)?,
+                })
+            })
             .map_err(self.err())?;
         rows.collect::<std::result::Result<_, _>>().map_err(self.err())
     }
