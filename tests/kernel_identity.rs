@@ -455,7 +455,7 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
     prop_assert_eq!(bits(&g), bits(&g_ref), "listed gradient differs");
     // (`avx2`: coordinates NaN or at most 2^20, which the list is built at; it serves only
     // points near finite ones.)
-    let built = avx2 && d.n() < 96 && Kernel::preferred() == Kernel::Avx2;
+    let built = avx2 && d.n() < 96 && lists_used();
     prop_assert_eq!(list.rebuilds(), u64::from(built), "the list was (not) built");
     if built && x.iter().all(|v| v.is_finite()) {
         let mut state = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());

@@ -93,22 +93,41 @@ impl PairList {
         self.reference.extend_from_slice(x);
         self.reach = skin / 4.0;
         self.codes.clear();
-        for i in 0..n {
-            let (xi, yi, ri) = (x[2 * i], x[2 * i + 1], d.radii[i] + skin);
-            for j in (i + 1)..n {
-                let dx = xi - x[2 * j];
-                let dy = yi - x[2 * j + 1];
-                let s = ri + d.radii[j];
-                if dx * dx + dy * dy < s * s {
-                    self.codes.push(((i << 8) | j) as u16);
-                }
-            }
-        }
+        let codes = &mut self.codes;
+        for_each_pair_within(&d.radii, skin, x, |i, j, _, _, _, _| {
+            codes.push(((i << 8) | j) as u16)
+        });
         self.count = self.codes.len();
         // (An empty list needs no padding.)
         let pad = self.codes.last().copied().unwrap_or(0);
         while !self.codes.len().is_multiple_of(4) {
             self.codes.push(pad);
+        }
+    }
+}
+
+/// Calls `visit(i, j, dx, dy, r2, s)` for every pair `i < j` (lexicographic) closer than `s =
+/// (R_i + pad) + R_j` (with `dx = x_i - x_j`, `r2 = dx^2 + dy^2 < s^2`): the all-pairs search of
+/// [`HertzDisks::for_each_overlap`] (`pad = 0`, which adds exactly nothing) and of
+/// [`PairList`]'s rebuild (`pad` its skin).
+#[inline]
+fn for_each_pair_within(
+    radii: &[f64],
+    pad: f64,
+    x: &[f64],
+    mut visit: impl FnMut(usize, usize, f64, f64, f64, f64),
+) {
+    let n = radii.len();
+    for i in 0..n {
+        let (xi, yi, ri) = (x[2 * i], x[2 * i + 1], radii[i] + pad);
+        for j in (i + 1)..n {
+            let dx = xi - x[2 * j];
+            let dy = yi - x[2 * j + 1];
+            let s = ri + radii[j];
+            let r2 = dx * dx + dy * dy;
+            if r2 < s * s {
+                visit(i, j, dx, dy, r2, s);
+            }
         }
     }
 }
@@ -329,21 +348,9 @@ impl HertzDisks {
     /// `dx = x_i - x_j`, `r2 = dx^2 + dy^2 < s^2`, `s = R_i + R_j`). The one pair search used by
     /// energy, gradient, Hessian and contacts.
     #[inline]
-    fn for_each_overlap(&self, x: &[f64], mut visit: impl FnMut(usize, usize, f64, f64, f64, f64)) {
-        let n = self.radii.len();
-        if n < CELL_LIST_MIN_DISKS {
-            for i in 0..n {
-                let (xi, yi, ri) = (x[2 * i], x[2 * i + 1], self.radii[i]);
-                for j in (i + 1)..n {
-                    let dx = xi - x[2 * j];
-                    let dy = yi - x[2 * j + 1];
-                    let s = ri + self.radii[j];
-                    let r2 = dx * dx + dy * dy;
-                    if r2 < s * s {
-                        visit(i, j, dx, dy, r2, s);
-                    }
-                }
-            }
+    fn for_each_overlap(&self, x: &[f64], visit: impl FnMut(usize, usize, f64, f64, f64, f64)) {
+        if self.radii.len() < CELL_LIST_MIN_DISKS {
+            for_each_pair_within(&self.radii, 0.0, x, visit);
         } else {
             self.for_each_overlap_cells(x, visit);
         }

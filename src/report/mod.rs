@@ -90,15 +90,8 @@ pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
     }
 }
 
-/// How string attempts of one outcome went.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct OutcomeCount {
-    pub outcome: String,
-    pub strings: i64,
-    pub force_evals: i64,
-    pub hessian_evals: i64,
-    pub seconds: f64,
-}
+/// How string attempts of one outcome went (the store's sums).
+pub use crate::store::OutcomeRow as OutcomeCount;
 
 /// Everything a report reads from one store, loaded once (edge paths are read on demand).
 pub struct Network {
@@ -141,17 +134,7 @@ impl Network {
             counts: store.counts()?,
             runs: store.runs()?,
             run_seconds: store.report_run_seconds()?,
-            outcomes: store
-                .report_outcomes()?
-                .into_iter()
-                .map(|o| OutcomeCount {
-                    outcome: o.outcome,
-                    strings: o.strings,
-                    force_evals: o.force_evals,
-                    hessian_evals: o.hessian_evals,
-                    seconds: o.seconds,
-                })
-                .collect(),
+            outcomes: store.report_outcomes()?,
             states: store.report_queue_states()?.into_iter().collect(),
             edges: store.report_edges()?,
             string_saddles: store.report_string_saddles()?,

@@ -155,7 +155,7 @@ pub struct EdgeRow {
 }
 
 /// The string attempts of one outcome, summed.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct OutcomeRow {
     pub outcome: String,
     pub strings: i64,

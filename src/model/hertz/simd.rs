@@ -21,8 +21,7 @@ const F32_MAX: f64 = (1u64 << 20) as f64;
 /// `x` or `grad` shorter than the system, which the scalar code rejects its own way).
 pub(super) fn evaluate<const GRAD: bool>(d: &HertzDisks, x: &[f64], grad: &mut [f64]) -> Option<f64> {
     let n = d.radii.len();
-    let radii_ok = d.min_radius >= F32_MIN_RADIUS && d.max_radius <= F32_MAX;
-    if x.len() < 2 * n || (GRAD && grad.len() < 2 * n) || !radii_ok || !is_x86_feature_detected!("avx2") {
+    if !takes(d, x, if GRAD { grad.len() } else { usize::MAX }) {
         return None;
     }
     // The kernels see exactly the system's coordinates (and gradient entries, the rest zeroed as
@@ -46,7 +45,21 @@ pub(super) fn evaluate<const GRAD: bool>(d: &HertzDisks, x: &[f64], grad: &mut [
             })
             .ok()??
     };
-    Some(d.kappa * (4.0 / 9.0 * pair + 0.5 * wall) + poison(x))
+    Some(total(d, pair, wall, x))
+}
+
+/// Whether the kernels take the system `d` at `x` with a gradient buffer of `grad_len`
+/// (`usize::MAX` for none): AVX2 present, radii in the single-precision test's range, `x` and
+/// the buffer long enough.
+fn takes(d: &HertzDisks, x: &[f64], grad_len: usize) -> bool {
+    let n = d.radii.len();
+    let radii_ok = d.min_radius >= F32_MIN_RADIUS && d.max_radius <= F32_MAX;
+    x.len() >= 2 * n && grad_len >= 2 * n && radii_ok && is_x86_feature_detected!("avx2")
+}
+
+/// The energy from the pair and wall sums, as the scalar code forms it.
+fn total(d: &HertzDisks, pair: f64, wall: f64, x: &[f64]) -> f64 {
+    d.kappa * (4.0 / 9.0 * pair + 0.5 * wall) + poison(x)
 }
 
 // Unaligned loads and stores of `v[at..]`: the slicing is bounds-checked, and the access reads or
@@ -813,20 +826,14 @@ pub(super) fn evaluate_listed(
     list: &mut PairList,
 ) -> Option<f64> {
     let n = d.radii.len();
-    let radii_ok = d.min_radius >= F32_MIN_RADIUS && d.max_radius <= F32_MAX;
-    if n >= CELL_LIST_MIN_DISKS
-        || x.len() < 2 * n
-        || grad.len() < 2 * n
-        || !radii_ok
-        || !is_x86_feature_detected!("avx2")
-    {
+    if n >= CELL_LIST_MIN_DISKS || !takes(d, x, grad.len()) {
         return None;
     }
     grad.fill(0.0);
     let (xs, grad) = (&x[..2 * n], &mut grad[..2 * n]);
     // SAFETY: the CPU has AVX2 (detected above), all that `listed` requires.
     let (pair, wall) = unsafe { listed(d, xs, grad, list) }?;
-    Some(d.kappa * (4.0 / 9.0 * pair + 0.5 * wall) + poison(x))
+    Some(total(d, pair, wall, x))
 }
 
 /// Pair and wall sums (see [`all_pairs`]) from the list's candidates, `None` for coordinates
