@@ -5,6 +5,7 @@
 //! length by linear interpolation after every step.
 
 use super::linalg::{dot, largest_eigenvalue, norm};
+use super::with_avx2;
 use crate::model::{max_abs, Landscape, PairList};
 
 /// Images of a string, each a coordinate vector.
@@ -83,6 +84,14 @@ impl Images {
     /// [`Images::reparametrise`] into `out` (its buffer reused), with `cumulative` as scratch:
     /// the climbing loop does this every iteration.
     pub fn reparametrise_into(&self, keep: usize, ns: usize, out: &mut Images, cumulative: &mut Vec<f64>) {
+        with_avx2(
+            #[inline(always)]
+            || self.reparametrise_body(keep, ns, out, cumulative),
+        )
+    }
+
+    #[inline(always)]
+    fn reparametrise_body(&self, keep: usize, ns: usize, out: &mut Images, cumulative: &mut Vec<f64>) {
         let dim = self.dim;
         out.dim = dim;
         out.data.clear();
@@ -122,21 +131,69 @@ impl Images {
     }
 
     /// Largest coordinate difference between two strings of the same shape (NaN differences
-    /// are skipped, as by `f64::max`). Four running maxima, so that the loop is not one chain of
-    /// dependent comparisons; a maximum does not depend on the order, so the result is that of
+    /// are skipped, as by `f64::max`). Several running maxima, so that the loop is not one chain
+    /// of dependent comparisons; a maximum does not depend on the order, so the result is that of
     /// a single pass.
     pub fn max_change(&self, other: &Images) -> f64 {
-        let mut lanes = [0.0_f64; 4];
-        let (a, b) = (self.data.chunks_exact(4), other.data.chunks_exact(4));
-        let (ra, rb) = (a.remainder(), b.remainder());
-        for (ca, cb) in a.zip(b) {
-            for l in 0..4 {
-                lanes[l] = lanes[l].max((ca[l] - cb[l]).abs());
-            }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && self.data.len() == other.data.len() {
+            // SAFETY: the CPU has AVX2 (just detected), all that the function requires.
+            return unsafe { max_change_avx2(&self.data, &other.data) };
         }
-        let tail = ra.iter().zip(rb).fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
-        lanes.iter().fold(tail, |m, &v| m.max(v))
+        max_change_lanes(&self.data, &other.data)
     }
+}
+
+/// [`Images::max_change`] in four lanes, for any CPU.
+fn max_change_lanes(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0_f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            lanes[l] = lanes[l].max((x[l] - y[l]).abs());
+        }
+    }
+    let tail = ra.iter().zip(rb).fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
+    lanes.iter().fold(tail, |m, &v| m.max(v))
+}
+
+/// [`Images::max_change`] with AVX2, eight lanes: `vmaxpd(d, m)` is `d > m ? d : m`, so a NaN
+/// difference leaves the maximum as it is (as `f64::max` does; the running maxima are never NaN),
+/// and a maximum does not depend on the order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn max_change_avx2(a: &[f64], b: &[f64]) -> f64 {
+    use std::arch::x86_64::*;
+    assert_eq!(a.len(), b.len());
+    let abs = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+    let (mut m0, mut m1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut k = 0;
+    while k + 8 <= a.len() {
+        // SAFETY: `k + 8 <= len` for both slices (asserted equal).
+        let (x0, y0, x1, y1) = unsafe {
+            (
+                _mm256_loadu_pd(a.as_ptr().add(k)),
+                _mm256_loadu_pd(b.as_ptr().add(k)),
+                _mm256_loadu_pd(a.as_ptr().add(k + 4)),
+                _mm256_loadu_pd(b.as_ptr().add(k + 4)),
+            )
+        };
+        m0 = _mm256_max_pd(_mm256_and_pd(_mm256_sub_pd(x0, y0), abs), m0);
+        m1 = _mm256_max_pd(_mm256_and_pd(_mm256_sub_pd(x1, y1), abs), m1);
+        k += 8;
+    }
+    let mut lanes = [0.0_f64; 8];
+    // SAFETY: `lanes` holds 8 f64.
+    unsafe {
+        _mm256_storeu_pd(lanes.as_mut_ptr(), m0);
+        _mm256_storeu_pd(lanes.as_mut_ptr().add(4), m1);
+    }
+    let tail = a[k..]
+        .iter()
+        .zip(&b[k..])
+        .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
+    lanes.iter().fold(tail, |m, &v| m.max(v))
 }
 
 /// `(v . q, v . v)`, each summed in four interleaved partial sums `k mod 4` (then the tail)
@@ -159,6 +216,43 @@ fn turn_and_speed2(v: &[f64], q: &[f64]) -> (f64, f64) {
         ((t[0] + t[1]) + (t[2] + t[3])) + tt,
         ((s[0] + s[1]) + (s[2] + s[3])) + ts,
     )
+}
+
+/// Whether `v . q >= 0` is certain, in any order of summation, from a sum over sixteen interleaved
+/// partial sums (no long chain of dependent additions) and its error bound. A dot product of `n`
+/// terms summed in any order is within `gamma_n sum |v_k q_k| + n eta` of the exact one (`gamma_n
+/// = n u / (1 - n u)`, `u = eps / 2`, `eta = 2^-1075` for products in the subnormal range), so
+/// two orders differ by at most twice that, which `2 n eps A + 4 n 2^-1074` bounds with `A` the
+/// computed `sum |v_k q_k|`. False when it is not certain, when the sum is below the bound, and
+/// for NaN or infinite terms: the caller then sums in its own order.
+fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
+    with_avx2(
+        #[inline(always)]
+        || surely_not_negative_lanes(v, q),
+    )
+}
+
+#[inline(always)]
+fn surely_not_negative_lanes(v: &[f64], q: &[f64]) -> bool {
+    let (cv, cq) = (v.chunks_exact(16), q.chunks_exact(16));
+    let (rv, rq) = (cv.remainder(), cq.remainder());
+    let (mut t, mut a) = ([0.0_f64; 16], [0.0_f64; 16]);
+    for (x, y) in cv.zip(cq) {
+        for l in 0..16 {
+            t[l] += x[l] * y[l];
+        }
+        for l in 0..16 {
+            a[l] += (x[l] * y[l]).abs();
+        }
+    }
+    for (l, (x, y)) in rv.iter().zip(rq).enumerate() {
+        t[l] += x * y;
+        a[l] += (x * y).abs();
+    }
+    let (turn, abs) = (t.iter().sum::<f64>(), a.iter().sum::<f64>());
+    let n = v.len() as f64;
+    let bound = 2.0 * n * f64::EPSILON * abs + 4.0 * n * f64::from_bits(1);
+    turn > bound
 }
 
 /// A test of the climbing image (coordinates, unit tangent, max force) that ends the climb when
@@ -266,176 +360,146 @@ pub fn climb<L: Landscape + ?Sized>(
     check_every: u64,
     hand_off: &mut HandOffTest<'_>,
 ) -> StringRun {
-    let ns = p.images;
-    let dim = start.len();
-    let mut dt_max = match p.stability {
-        Some(c) => {
-            let lambda = largest_eigenvalue(&l.hessian(start), 50);
-            if lambda > 0.0 {
-                p.dt.min(c / lambda)
-            } else {
-                p.dt
+    // The loop's passes over the string (velocities, the step, the redistribution) go element by
+    // element: compiled for AVX2, they give the same bits.
+    with_avx2(
+        #[inline(always)]
+        || {
+            let ns = p.images;
+            let dim = start.len();
+            let mut dt_max = match p.stability {
+                Some(c) => {
+                    let lambda = largest_eigenvalue(&l.hessian(start), 50);
+                    if lambda > 0.0 {
+                        p.dt.min(c / lambda)
+                    } else {
+                        p.dt
+                    }
+                }
+                None => p.dt,
+            };
+            let mut images = Images::linear(start, end, ns);
+            let mut energies = vec![0.0; ns];
+            let mut grads = vec![0.0; ns * dim];
+            let (mut velocity, mut previous) = (vec![0.0; (ns - 1) * dim], vec![0.0; (ns - 1) * dim]);
+            // Buffers reused by every step: the moved string, its redistribution, arc lengths.
+            let (mut moved, mut next) = (images.clone(), images.clone());
+            let mut cumulative = Vec::with_capacity(ns);
+            let mut tau = vec![0.0; dim];
+            // One pair list per image: each moves a little per step. (The first, the fixed start, only
+            // ever needs its energy: its list stays empty.)
+            let mut lists = vec![PairList::new(); ns];
+            energies[0] = l.energy(start);
+            let (mut iterations, mut force_evals, mut truncations) = (0u64, 1u64, 0u64);
+            // Ends the climb with the string as it is.
+            macro_rules! finish {
+                ($stop:expr) => {
+                    return StringRun {
+                        stop: $stop,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    }
+                };
             }
-        }
-        None => p.dt,
-    };
-    let mut images = Images::linear(start, end, ns);
-    let mut energies = vec![0.0; ns];
-    let mut grads = vec![0.0; ns * dim];
-    let (mut velocity, mut previous) = (vec![0.0; (ns - 1) * dim], vec![0.0; (ns - 1) * dim]);
-    // Buffers reused by every step: the moved string, its redistribution, arc lengths.
-    let (mut moved, mut next) = (images.clone(), images.clone());
-    let mut cumulative = Vec::with_capacity(ns);
-    let mut tau = vec![0.0; dim];
-    // One pair list per image: each moves a little per step. (The first, the fixed start, only
-    // ever needs its energy: its list stays empty.)
-    let mut lists = vec![PairList::new(); ns];
-    // |previous|^2, kept by the stability check (previous is zero until the first step).
-    let mut previous_speed2 = 0.0_f64;
-    energies[0] = l.energy(start);
-    let (mut iterations, mut force_evals, mut truncations) = (0u64, 1u64, 0u64);
-    let finish = |stop, iterations, force_evals, truncations, images: Images, energies: Vec<f64>| StringRun {
-        stop,
-        iterations,
-        force_evals,
-        truncations,
-        images,
-        energies,
-    };
-    loop {
-        for j in 1..ns {
-            energies[j] =
-                l.energy_gradient_listed(images.image(j), &mut grads[j * dim..(j + 1) * dim], &mut lists[j]);
-        }
-        force_evals += (ns - 1) as u64;
-        if energies.iter().any(|e| !e.is_finite()) {
-            return finish(
-                StringStop::NonFinite,
-                iterations,
-                force_evals,
-                truncations,
-                images,
-                energies,
-            );
-        }
-        if iterations >= p.max_iter {
-            return finish(
-                StringStop::NotConverged,
-                iterations,
-                force_evals,
-                truncations,
-                images,
-                energies,
-            );
-        }
-        iterations += 1;
-        // Monotonicity: cut at the first decrease.
-        if let Some(j) = (1..ns).find(|&j| energies[j] < energies[j - 1] - p.truncation_tol) {
-            truncations += 1;
-            if j == 1 {
-                return finish(
-                    StringStop::TruncatedToNothing,
-                    iterations,
-                    force_evals,
-                    truncations,
-                    images,
-                    energies,
-                );
-            }
-            images = images.reparametrise(j, ns);
-            continue;
-        }
-        let climbing_force = max_abs(&grads[(ns - 1) * dim..]);
-        images.end_tangent_into(&mut tau);
-        if check_every > 0
-            && iterations % check_every == 0
-            && hand_off(images.image(ns - 1), &tau, climbing_force)
-        {
-            return finish(
-                StringStop::HandedOff,
-                iterations,
-                force_evals,
-                truncations,
-                images,
-                energies,
-            );
-        }
-        let g = &grads[(ns - 1) * dim..];
-        let gt = dot(g, &tau);
-        // The velocity of every moving image: -grad E inside, the climbing rule at the end.
-        for (va, ga) in velocity.iter_mut().zip(&grads[dim..(ns - 1) * dim]) {
-            *va = -ga;
-        }
-        for ((va, ga), ta) in velocity[(ns - 2) * dim..].iter_mut().zip(g).zip(&tau) {
-            *va = -(ga - p.nu * gt * ta);
-        }
-        // A velocity that reverses the last one and grows is a stiff mode oscillating with
-        // a growing amplitude: the step is above the stability limit somewhere along the string
-        // (the curvature there is higher than at the start). Both sums in one pass, each over
-        // four interleaved partial sums (no chain of dependent additions); |previous|^2 is the
-        // last iteration's |velocity|^2.
-        if p.stability.is_some() {
-            let (turn, speed2) = turn_and_speed2(&velocity, &previous);
-            if iterations > 1 && turn < 0.0 && speed2 > previous_speed2 {
-                dt_max *= 0.5;
-            }
-            previous_speed2 = speed2;
-        }
-        let dt = match p.max_move {
-            Some(cap) => {
-                let largest = dt_max * max_abs(&velocity);
-                if largest > cap {
-                    dt_max * cap / largest
-                } else {
-                    dt_max
+            loop {
+                for j in 1..ns {
+                    energies[j] = l.energy_gradient_listed(
+                        images.image(j),
+                        &mut grads[j * dim..(j + 1) * dim],
+                        &mut lists[j],
+                    );
+                }
+                force_evals += (ns - 1) as u64;
+                if energies.iter().any(|e| !e.is_finite()) {
+                    finish!(StringStop::NonFinite);
+                }
+                if iterations >= p.max_iter {
+                    finish!(StringStop::NotConverged);
+                }
+                iterations += 1;
+                // Monotonicity: cut at the first decrease.
+                if let Some(j) = (1..ns).find(|&j| energies[j] < energies[j - 1] - p.truncation_tol) {
+                    truncations += 1;
+                    if j == 1 {
+                        finish!(StringStop::TruncatedToNothing);
+                    }
+                    images = images.reparametrise(j, ns);
+                    continue;
+                }
+                let climbing_force = max_abs(&grads[(ns - 1) * dim..]);
+                images.end_tangent_into(&mut tau);
+                if check_every > 0
+                    && iterations % check_every == 0
+                    && hand_off(images.image(ns - 1), &tau, climbing_force)
+                {
+                    finish!(StringStop::HandedOff);
+                }
+                let g = &grads[(ns - 1) * dim..];
+                let gt = dot(g, &tau);
+                // The velocity of every moving image: -grad E inside, the climbing rule at the end.
+                for (va, ga) in velocity.iter_mut().zip(&grads[dim..(ns - 1) * dim]) {
+                    *va = -ga;
+                }
+                for ((va, ga), ta) in velocity[(ns - 2) * dim..].iter_mut().zip(g).zip(&tau) {
+                    *va = -(ga - p.nu * gt * ta);
+                }
+                // A velocity that reverses the last one and grows is a stiff mode oscillating with
+                // a growing amplitude: the step is above the stability limit somewhere along the string
+                // (the curvature there is higher than at the start). The test is `turn < 0` and `|v|^2 >
+                // |previous|^2`, each sum over four interleaved partial sums (`turn_and_speed2`). Most
+                // steps turn by less than 90 degrees, which a cheaper sum in another order shows with
+                // certainty (`surely_not_negative`): only the other steps sum in the test's order, and
+                // `previous` still holds the last velocity. The decisions are those of the test at every
+                // step, so the bits are too.
+                if p.stability.is_some() && iterations > 1 && !surely_not_negative(&velocity, &previous) {
+                    let (turn, speed2) = turn_and_speed2(&velocity, &previous);
+                    if turn < 0.0 && speed2 > turn_and_speed2(&previous, &previous).1 {
+                        dt_max *= 0.5;
+                    }
+                }
+                let dt = match p.max_move {
+                    Some(cap) => {
+                        let largest = dt_max * max_abs(&velocity);
+                        if largest > cap {
+                            dt_max * cap / largest
+                        } else {
+                            dt_max
+                        }
+                    }
+                    None => dt_max,
+                };
+                std::mem::swap(&mut velocity, &mut previous);
+                moved.data[..dim].copy_from_slice(images.image(0));
+                for ((xa, &x), va) in moved.data[dim..]
+                    .iter_mut()
+                    .zip(&images.data[dim..])
+                    .zip(&previous)
+                {
+                    *xa = x + dt * va;
+                }
+                moved.reparametrise_into(ns, ns, &mut next, &mut cumulative);
+                let change = next.max_change(&images);
+                std::mem::swap(&mut images, &mut next);
+                let climbing = images.image(ns - 1);
+                if change.is_nan() || climbing.iter().any(|v| !v.is_finite()) {
+                    finish!(StringStop::NonFinite);
+                }
+                if !in_domain(climbing) {
+                    finish!(StringStop::LeftDomain);
+                }
+                if change < p.step_tol && p.force_tol.is_none_or(|t| climbing_force < t) {
+                    for j in 1..ns {
+                        energies[j] = l.energy(images.image(j));
+                    }
+                    force_evals += (ns - 1) as u64;
+                    finish!(StringStop::Converged);
                 }
             }
-            None => dt_max,
-        };
-        std::mem::swap(&mut velocity, &mut previous);
-        moved.data.clone_from(&images.data);
-        for (xa, va) in moved.data[dim..].iter_mut().zip(&previous) {
-            *xa += dt * va;
-        }
-        moved.reparametrise_into(ns, ns, &mut next, &mut cumulative);
-        let change = next.max_change(&images);
-        std::mem::swap(&mut images, &mut next);
-        let climbing = images.image(ns - 1);
-        if change.is_nan() || climbing.iter().any(|v| !v.is_finite()) {
-            return finish(
-                StringStop::NonFinite,
-                iterations,
-                force_evals,
-                truncations,
-                images,
-                energies,
-            );
-        }
-        if !in_domain(climbing) {
-            return finish(
-                StringStop::LeftDomain,
-                iterations,
-                force_evals,
-                truncations,
-                images,
-                energies,
-            );
-        }
-        if change < p.step_tol && p.force_tol.is_none_or(|t| climbing_force < t) {
-            for j in 1..ns {
-                energies[j] = l.energy(images.image(j));
-            }
-            force_evals += (ns - 1) as u64;
-            return finish(
-                StringStop::Converged,
-                iterations,
-                force_evals,
-                truncations,
-                images,
-                energies,
-            );
-        }
-    }
+        },
+    )
 }
 
 /// Plain string method (eqn 8 on every image, ends included) until the largest coordinate change
@@ -534,9 +598,137 @@ mod tests {
                     b[rng.gen_range(0..len)] = f64::NAN;
                 }
                 let expected = a.iter().zip(&b).fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
+                assert_eq!(
+                    max_change_lanes(&a, &b).to_bits(),
+                    expected.to_bits(),
+                    "len {len}"
+                );
                 let (ia, ib) = (Images { dim: len, data: a }, Images { dim: len, data: b });
                 assert_eq!(ia.max_change(&ib).to_bits(), expected.to_bits(), "len {len}");
             }
+        }
+    }
+
+    /// Both builds of `surely_not_negative` (the baseline one and, where the CPU has it, AVX2).
+    fn surely_both(v: &[f64], q: &[f64]) -> bool {
+        let portable = crate::numerics::on_baseline(|| surely_not_negative(v, q));
+        assert_eq!(surely_not_negative(v, q), portable, "the builds disagree");
+        portable
+    }
+
+    /// `surely_not_negative` is sound: whenever it answers true, the sum in the climbing loop's
+    /// own order is `>= 0`. The cases are built to sit at the edge: `q` made orthogonal to `v`
+    /// and then moved by a relative 1e-18 to 1e-8 either way, so that the dot product is a few
+    /// rounding errors from zero; also scales near underflow and overflow, NaN and infinity. It
+    /// is also useful: clearly positive turns are certain (else it would save nothing).
+    #[test]
+    fn surely_not_negative_is_sound_at_the_edge() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut certain, mut edge_cases) = (0, 0);
+        for case in 0..20_000 {
+            let len = [1usize, 3, 15, 16, 17, 38, 570, 607][case % 8];
+            let scale = [1.0, 1e-160, 1e-300, 1e150, 1e-3][(case / 8) % 5];
+            let v: Vec<f64> = (0..len).map(|_| scale * rng.gen_range(-1.0..1.0)).collect();
+            let mut q: Vec<f64> = (0..len).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let (vq, vv) = (dot(&v, &q), dot(&v, &v));
+            if vv > 0.0 && case % 3 != 0 {
+                // Orthogonal to v, then a tiny push along v either way.
+                let push = rng.gen_range(-1.0..1.0) * 10f64.powi(-rng.gen_range(8..=18));
+                for (qa, va) in q.iter_mut().zip(&v) {
+                    *qa -= (vq / vv - push / vv.sqrt()) * va;
+                }
+                edge_cases += 1;
+            }
+            if case % 97 == 0 {
+                q[rng.gen_range(0..len)] = [f64::NAN, f64::INFINITY, -f64::INFINITY][case % 3];
+            }
+            let exact = turn_and_speed2(&v, &q).0;
+            if surely_both(&v, &q) {
+                certain += 1;
+                assert!(
+                    exact >= 0.0,
+                    "case {case}: certain, but the loop's sum is {exact:e}"
+                );
+            }
+        }
+        assert!(edge_cases > 10_000, "{edge_cases} cases at the edge");
+        // Clearly positive: q = v plus 10% noise. All certain, at every scale.
+        for case in 0..1000 {
+            let len = [1usize, 16, 38, 570][case % 4];
+            let scale = [1.0, 1e-150, 1e150][case % 3];
+            let v: Vec<f64> = (0..len).map(|_| scale * rng.gen_range(-1.0..1.0)).collect();
+            let q: Vec<f64> = v
+                .iter()
+                .map(|a| a * (1.0 + 0.1 * rng.gen_range(-1.0..1.0)))
+                .collect();
+            assert!(
+                surely_both(&v, &q),
+                "case {case}: a clearly positive turn is not certain"
+            );
+        }
+        // Zero, empty and negative turns are never certain.
+        assert!(!surely_both(&[], &[]));
+        assert!(!surely_both(&[0.0; 38], &[1.0; 38]));
+        assert!(!surely_both(&[1.0; 38], &[-1e-300; 38]));
+        assert!(certain > 1000, "only {certain} of the edge cases certain");
+    }
+
+    /// The climbing loop compiled for AVX2 (what `climb` runs on such a CPU) and for the baseline
+    /// target give the same string to the bit: on the paper's system from its reference minimum,
+    /// with fast mode's adaptive, stability-checked step, for strings that climb to the hand-off
+    /// point and for one that is stopped by its iteration cap.
+    #[test]
+    fn climb_builds_agree_to_the_bit() {
+        use crate::model::HertzDisks;
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/start-minimum.json"
+        ))
+        .expect("tests/data/start-minimum.json");
+        let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        let start: Vec<f64> = json["coords"]
+            .as_array()
+            .expect("coords")
+            .iter()
+            .map(|c| c.as_f64().expect("number"))
+            .collect();
+        let disks = HertzDisks::paper();
+        let p = ClimbParams {
+            images: 16,
+            max_move: Some(1e-3),
+            stability: Some(1.6),
+            max_iter: 1500,
+            truncation_tol: 1e-13,
+            ..ClimbParams::default()
+        };
+        let inside = |_: &[f64]| true;
+        for (disk, theta) in [(0usize, 0.3), (5, 2.0), (11, 4.4)] {
+            let mut end = start.clone();
+            end[2 * disk] += 0.05 * f64::cos(theta);
+            end[2 * disk + 1] += 0.05 * f64::sin(theta);
+            let mut never = |_: &[f64], _: &[f64], _: f64| false;
+            let dispatched = climb(&disks, &start, &end, &p, &inside, 0, &mut never);
+            let mut never = |_: &[f64], _: &[f64], _: f64| false;
+            let baseline =
+                crate::numerics::on_baseline(|| climb(&disks, &start, &end, &p, &inside, 0, &mut never));
+            assert!(
+                dispatched.iterations > 100,
+                "disk {disk}: {} iterations",
+                dispatched.iterations
+            );
+            assert_eq!(dispatched.stop, baseline.stop, "disk {disk}");
+            assert_eq!(dispatched.iterations, baseline.iterations, "disk {disk}");
+            let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&dispatched.images.data),
+                bits(&baseline.images.data),
+                "disk {disk}"
+            );
+            assert_eq!(
+                bits(&dispatched.energies),
+                bits(&baseline.energies),
+                "disk {disk}"
+            );
         }
     }
 }

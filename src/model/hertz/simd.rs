@@ -293,7 +293,7 @@ fn pair_search<const GRAD: bool, const CAP: usize, const BUF: usize>(
 }
 
 /// Contacts computed before any is added (so that their square-root chains overlap).
-const BLOCK: usize = 16;
+const BLOCK: usize = 8;
 
 /// Adds the listed pairs `codes[..count]` (`i << 8 | j`, `i < j`) to `pair` and (with `GRAD`)
 /// `grad` in list order, as the scalar code's pair visitor: `pair += e`, `grad_i -= (fx, fy)`,
