@@ -218,13 +218,14 @@ fn turn_and_speed2(v: &[f64], q: &[f64]) -> (f64, f64) {
     )
 }
 
-/// Whether `v . q >= 0` is certain, in any order of summation, from a sum over sixteen interleaved
-/// partial sums (no long chain of dependent additions) and its error bound. A dot product of `n`
-/// terms summed in any order is within `gamma_n sum |v_k q_k| + n eta` of the exact one (`gamma_n
-/// = n u / (1 - n u)`, `u = eps / 2`, `eta = 2^-1075` for products in the subnormal range), so
-/// two orders differ by at most twice that, which `2 n eps A + 4 n 2^-1074` bounds with `A` the
-/// computed `sum |v_k q_k|`. False when it is not certain, when the sum is below the bound, and
-/// for NaN or infinite terms: the caller then sums in its own order.
+/// Whether `v . q >= 0` is certain for the sum in any order, from a sum over sixteen interleaved
+/// partial sums (no long chain of dependent additions) and its error bound. Every order adds the
+/// same rounded products `p_k`, and a sum of `n` terms in any order is within `gamma_(n-1) sum
+/// |p_k|` of the exact one (`gamma_m = m u / (1 - m u)`, `u = eps / 2`; additions of subnormals
+/// are exact), so two orders differ by at most about `(n - 1) eps A`, with `A` the computed `sum
+/// |p_k|`. `2 n eps A + 4 n 2^-1074` bounds that about twice over (the second term for `2 n eps
+/// A` underflowing). False when it is not certain, and for NaN or infinite terms (an infinite or
+/// NaN bound): the caller then sums in its own order.
 fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
     with_avx2(
         #[inline(always)]
@@ -234,6 +235,7 @@ fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
 
 #[inline(always)]
 fn surely_not_negative_lanes(v: &[f64], q: &[f64]) -> bool {
+    debug_assert_eq!(v.len(), q.len());
     let (cv, cq) = (v.chunks_exact(16), q.chunks_exact(16));
     let (rv, rq) = (cv.remainder(), cq.remainder());
     let (mut t, mut a) = ([0.0_f64; 16], [0.0_f64; 16]);
@@ -591,11 +593,20 @@ mod tests {
     fn max_change_is_the_single_pass_maximum() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for len in [1usize, 3, 4, 5, 38, 607, 608] {
-            for with_nan in [false, true] {
+            // No NaN, one, every third, all but one: a NaN must never reset a running maximum.
+            for nans in 0..4 {
                 let a: Vec<f64> = (0..len).map(|_| rng.gen_range(-1.0..1.0)).collect();
                 let mut b: Vec<f64> = (0..len).map(|_| rng.gen_range(-1.0..1.0)).collect();
-                if with_nan {
-                    b[rng.gen_range(0..len)] = f64::NAN;
+                let keep = rng.gen_range(0..len);
+                for (k, bk) in b.iter_mut().enumerate() {
+                    if match nans {
+                        1 => k == keep,
+                        2 => k % 3 == 1,
+                        3 => k != keep,
+                        _ => false,
+                    } {
+                        *bk = f64::NAN;
+                    }
                 }
                 let expected = a.iter().zip(&b).fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
                 assert_eq!(
@@ -675,23 +686,12 @@ mod tests {
 
     /// The climbing loop compiled for AVX2 (what `climb` runs on such a CPU) and for the baseline
     /// target give the same string to the bit: on the paper's system from its reference minimum,
-    /// with fast mode's adaptive, stability-checked step, for strings that climb to the hand-off
-    /// point and for one that is stopped by its iteration cap.
+    /// with fast mode's adaptive, stability-checked step, stopped by the iteration cap. (On a CPU
+    /// without AVX2 both are the baseline.)
     #[test]
     fn climb_builds_agree_to_the_bit() {
         use crate::model::HertzDisks;
-        let text = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/start-minimum.json"
-        ))
-        .expect("tests/data/start-minimum.json");
-        let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
-        let start: Vec<f64> = json["coords"]
-            .as_array()
-            .expect("coords")
-            .iter()
-            .map(|c| c.as_f64().expect("number"))
-            .collect();
+        let start = start_minimum();
         let disks = HertzDisks::paper();
         let p = ClimbParams {
             images: 16,
@@ -730,5 +730,278 @@ mod tests {
                 "disk {disk}"
             );
         }
+    }
+
+    /// The climbing loop of 6b48dfc, before the stability check's certified sign test, frozen
+    /// (do not optimise): both dot products summed at every step and `|previous|^2` kept. It
+    /// counts its halvings of the step, so that a test can tell that the check acted.
+    mod frozen {
+        use super::super::*;
+
+        #[allow(clippy::too_many_arguments)]
+        pub(super) fn climb<L: Landscape + ?Sized>(
+            l: &L,
+            start: &[f64],
+            end: &[f64],
+            p: &ClimbParams,
+            in_domain: &dyn Fn(&[f64]) -> bool,
+            check_every: u64,
+            hand_off: &mut HandOffTest<'_>,
+            halvings: &mut u64,
+        ) -> StringRun {
+            let ns = p.images;
+            let dim = start.len();
+            let mut dt_max = match p.stability {
+                Some(c) => {
+                    let lambda = largest_eigenvalue(&l.hessian(start), 50);
+                    if lambda > 0.0 {
+                        p.dt.min(c / lambda)
+                    } else {
+                        p.dt
+                    }
+                }
+                None => p.dt,
+            };
+            let mut images = Images::linear(start, end, ns);
+            let mut energies = vec![0.0; ns];
+            let mut grads = vec![0.0; ns * dim];
+            let (mut velocity, mut previous) = (vec![0.0; (ns - 1) * dim], vec![0.0; (ns - 1) * dim]);
+            // Buffers reused by every step: the moved string, its redistribution, arc lengths.
+            let (mut moved, mut next) = (images.clone(), images.clone());
+            let mut cumulative = Vec::with_capacity(ns);
+            let mut tau = vec![0.0; dim];
+            // One pair list per image: each moves a little per step. (The first, the fixed start, only
+            // ever needs its energy: its list stays empty.)
+            let mut lists = vec![PairList::new(); ns];
+            // |previous|^2, kept by the stability check (previous is zero until the first step).
+            let mut previous_speed2 = 0.0_f64;
+            energies[0] = l.energy(start);
+            let (mut iterations, mut force_evals, mut truncations) = (0u64, 1u64, 0u64);
+            let finish =
+                |stop, iterations, force_evals, truncations, images: Images, energies: Vec<f64>| StringRun {
+                    stop,
+                    iterations,
+                    force_evals,
+                    truncations,
+                    images,
+                    energies,
+                };
+            loop {
+                for j in 1..ns {
+                    energies[j] = l.energy_gradient_listed(
+                        images.image(j),
+                        &mut grads[j * dim..(j + 1) * dim],
+                        &mut lists[j],
+                    );
+                }
+                force_evals += (ns - 1) as u64;
+                if energies.iter().any(|e| !e.is_finite()) {
+                    return finish(
+                        StringStop::NonFinite,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    );
+                }
+                if iterations >= p.max_iter {
+                    return finish(
+                        StringStop::NotConverged,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    );
+                }
+                iterations += 1;
+                // Monotonicity: cut at the first decrease.
+                if let Some(j) = (1..ns).find(|&j| energies[j] < energies[j - 1] - p.truncation_tol) {
+                    truncations += 1;
+                    if j == 1 {
+                        return finish(
+                            StringStop::TruncatedToNothing,
+                            iterations,
+                            force_evals,
+                            truncations,
+                            images,
+                            energies,
+                        );
+                    }
+                    images = images.reparametrise(j, ns);
+                    continue;
+                }
+                let climbing_force = max_abs(&grads[(ns - 1) * dim..]);
+                images.end_tangent_into(&mut tau);
+                if check_every > 0
+                    && iterations % check_every == 0
+                    && hand_off(images.image(ns - 1), &tau, climbing_force)
+                {
+                    return finish(
+                        StringStop::HandedOff,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    );
+                }
+                let g = &grads[(ns - 1) * dim..];
+                let gt = dot(g, &tau);
+                // The velocity of every moving image: -grad E inside, the climbing rule at the end.
+                for (va, ga) in velocity.iter_mut().zip(&grads[dim..(ns - 1) * dim]) {
+                    *va = -ga;
+                }
+                for ((va, ga), ta) in velocity[(ns - 2) * dim..].iter_mut().zip(g).zip(&tau) {
+                    *va = -(ga - p.nu * gt * ta);
+                }
+                // A velocity that reverses the last one and grows is a stiff mode oscillating with
+                // a growing amplitude: the step is above the stability limit somewhere along the string
+                // (the curvature there is higher than at the start). Both sums in one pass, each over
+                // four interleaved partial sums (no chain of dependent additions); |previous|^2 is the
+                // last iteration's |velocity|^2.
+                if p.stability.is_some() {
+                    let (turn, speed2) = turn_and_speed2(&velocity, &previous);
+                    if iterations > 1 && turn < 0.0 && speed2 > previous_speed2 {
+                        dt_max *= 0.5;
+                        *halvings += 1;
+                    }
+                    previous_speed2 = speed2;
+                }
+                let dt = match p.max_move {
+                    Some(cap) => {
+                        let largest = dt_max * max_abs(&velocity);
+                        if largest > cap {
+                            dt_max * cap / largest
+                        } else {
+                            dt_max
+                        }
+                    }
+                    None => dt_max,
+                };
+                std::mem::swap(&mut velocity, &mut previous);
+                moved.data.clone_from(&images.data);
+                for (xa, va) in moved.data[dim..].iter_mut().zip(&previous) {
+                    *xa += dt * va;
+                }
+                moved.reparametrise_into(ns, ns, &mut next, &mut cumulative);
+                let change = max_change_lanes(&next.data, &images.data);
+                std::mem::swap(&mut images, &mut next);
+                let climbing = images.image(ns - 1);
+                if change.is_nan() || climbing.iter().any(|v| !v.is_finite()) {
+                    return finish(
+                        StringStop::NonFinite,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    );
+                }
+                if !in_domain(climbing) {
+                    return finish(
+                        StringStop::LeftDomain,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    );
+                }
+                if change < p.step_tol && p.force_tol.is_none_or(|t| climbing_force < t) {
+                    for j in 1..ns {
+                        energies[j] = l.energy(images.image(j));
+                    }
+                    force_evals += (ns - 1) as u64;
+                    return finish(
+                        StringStop::Converged,
+                        iterations,
+                        force_evals,
+                        truncations,
+                        images,
+                        energies,
+                    );
+                }
+            }
+        }
+    }
+
+    fn start_minimum() -> Vec<f64> {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/start-minimum.json"
+        ))
+        .expect("tests/data/start-minimum.json");
+        let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        json["coords"]
+            .as_array()
+            .expect("coords")
+            .iter()
+            .map(|c| c.as_f64().expect("number"))
+            .collect()
+    }
+
+    /// `climb` gives the frozen loop's string to the bit, with its step halved where the frozen
+    /// check halves it: on the paper's system from its reference minimum, 8, 16 and 30 images,
+    /// fixed and adaptive steps, stability factors below and above explicit Euler's limit (so
+    /// that the check acts), truncations and hand-offs.
+    #[test]
+    fn climb_matches_the_frozen_check() {
+        use crate::model::HertzDisks;
+        let start = start_minimum();
+        let disks = HertzDisks::paper();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let inside = |_: &[f64]| true;
+        let (mut halvings, mut handed_off, mut truncated) = (0u64, 0, 0);
+        for case in 0..36 {
+            let p = ClimbParams {
+                images: [16, 8, 30][case % 3],
+                max_move: [Some(1e-3), None, Some(1e-2)][case % 3],
+                stability: Some([1.6, 1.99, 2.5, 4.0][case % 4]),
+                dt: [0.1, 1.0][case % 2],
+                max_iter: 600,
+                truncation_tol: [1e-13, 1e-9][case % 2],
+                ..ClimbParams::default()
+            };
+            let disk = rng.gen_range(0..19);
+            let theta: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+            let length = rng.gen_range(0.01..0.2);
+            let mut end = start.clone();
+            end[2 * disk] += length * theta.cos();
+            end[2 * disk + 1] += length * theta.sin();
+            let every = [0u64, 7][case % 2];
+            let mut small = |_: &[f64], _: &[f64], f: f64| f < 1e-4;
+            let new = climb(&disks, &start, &end, &p, &inside, every, &mut small);
+            let mut small = |_: &[f64], _: &[f64], f: f64| f < 1e-4;
+            let old = crate::numerics::on_baseline(|| {
+                frozen::climb(
+                    &disks,
+                    &start,
+                    &end,
+                    &p,
+                    &inside,
+                    every,
+                    &mut small,
+                    &mut halvings,
+                )
+            });
+            let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+            assert_eq!(new.stop, old.stop, "case {case}");
+            assert_eq!(
+                (new.iterations, new.force_evals, new.truncations),
+                (old.iterations, old.force_evals, old.truncations),
+                "case {case}"
+            );
+            assert_eq!(bits(&new.images.data), bits(&old.images.data), "case {case}");
+            assert_eq!(bits(&new.energies), bits(&old.energies), "case {case}");
+            handed_off += usize::from(new.stop == StringStop::HandedOff);
+            truncated += usize::from(new.truncations > 0);
+        }
+        assert!(halvings >= 3, "the check halved the step {halvings} times");
+        assert!(
+            handed_off > 0 && truncated > 0,
+            "{handed_off} hand-offs, {truncated} truncated"
+        );
     }
 }
