@@ -226,15 +226,9 @@ fn turn_and_speed2(v: &[f64], q: &[f64]) -> (f64, f64) {
 /// |p_k|`. `2 n eps A + 4 n 2^-1074` bounds that about twice over (the second term for `2 n eps
 /// A` underflowing). False when it is not certain, and for NaN or infinite terms (an infinite or
 /// NaN bound): the caller then sums in its own order.
-fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
-    with_avx2(
-        #[inline(always)]
-        || surely_not_negative_lanes(v, q),
-    )
-}
-
+/// (Inlined into the climbing loop, so compiled as the loop is.)
 #[inline(always)]
-fn surely_not_negative_lanes(v: &[f64], q: &[f64]) -> bool {
+fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
     debug_assert_eq!(v.len(), q.len());
     let (cv, cq) = (v.chunks_exact(16), q.chunks_exact(16));
     let (rv, rq) = (cv.remainder(), cq.remainder());
@@ -482,7 +476,8 @@ pub fn climb<L: Landscape + ?Sized>(
                 {
                     *xa = x + dt * va;
                 }
-                moved.reparametrise_into(ns, ns, &mut next, &mut cumulative);
+                // (The body: this loop is already the AVX2 or the baseline copy.)
+                moved.reparametrise_body(ns, ns, &mut next, &mut cumulative);
                 let change = next.max_change(&images);
                 std::mem::swap(&mut images, &mut next);
                 let climbing = images.image(ns - 1);
@@ -622,8 +617,14 @@ mod tests {
 
     /// Both builds of `surely_not_negative` (the baseline one and, where the CPU has it, AVX2).
     fn surely_both(v: &[f64], q: &[f64]) -> bool {
-        let portable = crate::numerics::on_baseline(|| surely_not_negative(v, q));
-        assert_eq!(surely_not_negative(v, q), portable, "the builds disagree");
+        let build = || {
+            with_avx2(
+                #[inline(always)]
+                || surely_not_negative(v, q),
+            )
+        };
+        let portable = crate::numerics::on_baseline(build);
+        assert_eq!(build(), portable, "the builds disagree");
         portable
     }
 

@@ -1104,27 +1104,25 @@ impl Store {
         })
     }
 
-    /// Whether `table` has the column `column` (a store opened read-only is not migrated, so an
-    /// old one lacks the columns of later schemas).
-    fn has_column(&self, table: &str, column: &str) -> Result<bool> {
-        self.conn
+    /// `select` (an expression of `column`) if `table` has `column`, else `NULL` (a store opened
+    /// read-only is not migrated, so an old one lacks the columns of later schemas).
+    fn select_if_present(&self, table: &str, column: &str, select: &'static str) -> Result<&'static str> {
+        let has: bool = self
+            .conn
             .query_row(
                 "SELECT COUNT(*) > 0 FROM pragma_table_info(?1) WHERE name = ?2",
                 params![table, column],
                 |r| r.get(0),
             )
-            .map_err(self.err())
+            .map_err(self.err())?;
+        Ok(if has { select } else { "NULL" })
     }
 
     /// Every minimum in id order. `queue` is true when the minimum is on the to-explore list (in
     /// any state); [`Store::report_queue_states`] gives the state. A store older than schema 3
     /// (opened read-only, so not migrated) has no `sample` column: its minima have none.
     pub fn report_minima(&self) -> Result<Vec<MinimumRow>> {
-        let sample = if self.has_column("minima", "sample")? {
-            "m.sample"
-        } else {
-            "NULL"
-        };
+        let sample = self.select_if_present("minima", "sample", "m.sample")?;
         let mut st = self
             .conn
             .prepare(&format!(
@@ -1217,11 +1215,7 @@ impl Store {
     /// empty: [`Store::report_edge_path`] reads one edge's images). A store older than schema 4
     /// (opened read-only) has no descent Hessians: its edges have none.
     pub fn report_edges(&self) -> Result<Vec<EdgeRow>> {
-        let hessians = if self.has_column("edges", "descent_hessian_evals")? {
-            "descent_hessian_evals"
-        } else {
-            "NULL"
-        };
+        let hessians = self.select_if_present("edges", "descent_hessian_evals", "descent_hessian_evals")?;
         let mut st = self
             .conn
             .prepare(&format!(
@@ -1289,8 +1283,7 @@ impl Store {
         rows.collect::<std::result::Result<_, _>>().map_err(self.err())
     }
 
-    /// How every string attempt ended: (outcome, strings, force evaluations, seconds), most
-    /// frequent first.
+    /// How every string attempt ended, one row per outcome, most frequent first.
     pub fn report_outcomes(&self) -> Result<Vec<OutcomeRow>> {
         let mut st = self
             .conn
