@@ -11,7 +11,7 @@
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion, SamplingMode};
 use hydra_batch::explore::{
-    characterise, random_configuration, run_string, string_seed, MinimumState, SearchParams,
+    characterise, random_configuration, run_string, MinimumState, SearchParams, StringSlot,
 };
 use hydra_batch::model::{HertzDisks, Landscape, PairList};
 use hydra_batch::numerics::jamming::Label;
@@ -230,9 +230,14 @@ fn bench_strings(c: &mut Criterion, disks: &HertzDisks, start: &MinimumState) ->
         .measurement_time(Duration::from_secs(3))
         .sample_size(10);
     for (mode, p, k) in modes {
-        let seed = string_seed(1, 0, k);
+        let slot = StringSlot {
+            run: 1,
+            minimum: 0,
+            string: k,
+            strings: 128,
+        };
         let t = Instant::now();
-        let a = run_string(disks, start, &p, k, seed);
+        let a = run_string(disks, start, &p, slot);
         let seconds = t.elapsed().as_secs_f64();
         eprintln!(
             "setup string {mode} k={k}: outcome {}, {} iterations, {} force evals, {} Hessians, \
@@ -252,7 +257,7 @@ fn bench_strings(c: &mut Criterion, disks: &HertzDisks, start: &MinimumState) ->
             hessian_evals: a.hessian_evals,
         });
         group.bench_function(BenchmarkId::new(mode, k), |b| {
-            b.iter(|| black_box(run_string(disks, start, &p, k, seed)))
+            b.iter(|| black_box(run_string(disks, start, &p, slot)))
         });
     }
     group.finish();

@@ -17,7 +17,7 @@
 //!
 //! Minima come from random configurations (seeds 1, 2, ...) by `find_minimum` (fast
 //! `MinimizeParams`) and `characterise`; only converged `Label::Jammed` minima are used. String
-//! seeds are `string_seed(1, 0, k)`.
+//! seeds are those of `StringSlot { run: 1, minimum: 0, string: k, .. }`.
 //!
 //! Packing fractions: `paper` is `HertzDisks::paper_like(n)` (the 19-disk system's fraction, about
 //! 0.739). With walls, 19 disks jam at that fraction, but it is below the jamming fraction of
@@ -52,8 +52,8 @@
 mod common;
 
 use hydra_batch::explore::{
-    characterise, connect, find_minimum, random_configuration, run_string, string_seed, Method,
-    MinimizeParams, MinimumState, Outcome,
+    characterise, connect, find_minimum, random_configuration, run_string, Method, MinimizeParams,
+    MinimumState, Outcome, StringSlot,
 };
 use hydra_batch::model::{HertzDisks, Landscape, PairList};
 use hydra_batch::numerics::jamming::Label;
@@ -267,7 +267,13 @@ fn child(spec: &str) {
         }
         emit(json!({"kind": "string_start", "string": k, "at": t0.elapsed().as_secs_f64()}));
         let cpu = thread_cpu();
-        let a = run_string(&disks, &start, &p, k, string_seed(1, 0, k));
+        let slot = StringSlot {
+            run: 1,
+            minimum: 0,
+            string: k,
+            strings,
+        };
+        let a = run_string(&disks, &start, &p, slot);
         let cpu = thread_cpu() - cpu;
         {
             let mut f = finished.lock().expect("lock");

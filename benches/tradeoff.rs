@@ -1,6 +1,6 @@
 //! Run time against error: paper mode and fast mode from the same minima with the same seeds.
 //!
-//! `cargo bench --bench tradeoff` (about seven minutes on 2 Zen 1 cores; `HYDRA_BENCH_MINIMA` and
+//! `cargo bench --bench tradeoff` (about three minutes on 2 Xeon cores; `HYDRA_BENCH_MINIMA` and
 //! `HYDRA_BENCH_STRINGS` change the sample, default 3 minima x 128 strings, the paper job's
 //! strings per minimum). Prints a table, writes `target/tradeoff/tradeoff.json` and
 //! `target/tradeoff/time_vs_error.svg`.
@@ -10,8 +10,8 @@
 //! is the ceiling that any method with as many strings can expect; fast mode runs with seed 1.
 //! Saddles that paper mode's seed-1 strings reached at least twice are counted apart: those are
 //! the ones a sample of this size resolves. Fast mode runs a second time with `HYDRA_BENCH_WIDE`
-//! (default 4) times as many strings per minimum (the first of them the same strings as in its
-//! first run): cheaper per verified saddle than paper mode by about as much, it shows what fast
+//! (default 4) times as many strings per minimum (with stratified kicks, the disks and sectors
+//! are shared out among all of them): cheaper per verified saddle than paper mode by about as much, it shows what fast
 //! mode re-finds when it samples more ("fast xK"; `HYDRA_BENCH_WIDE=1` skips it).
 //!
 //! For each method: wall time; force evaluations per verified and per unique saddle; the fraction
@@ -27,7 +27,7 @@ mod common;
 use common::reference_descent;
 
 use hydra_batch::explore::{
-    connect, run_string, string_seed, Connection, Method, MinimumState, Outcome, SearchParams, StringAttempt,
+    connect, run_string, Connection, Method, MinimumState, Outcome, SearchParams, StringAttempt, StringSlot,
 };
 use hydra_batch::model::{max_abs, HertzDisks, Landscape};
 use hydra_batch::numerics::identity::Identity;
@@ -69,7 +69,12 @@ struct Tally {
     /// the way to an unjammed state, where the energy falls as a power of time.
     unresolved: usize,
     near_is_start: usize,
+    /// Barriers of the unique saddles (those with a descent).
     barriers: Vec<f64>,
+    /// The same, once for every verified string that reached the saddle: the distribution of
+    /// the saddle a string finds, which does not grow with the number of strings as the unique
+    /// saddles' does (more strings reach more of the rare saddles).
+    string_barriers: Vec<f64>,
     /// Unique saddles per minimum, with their coordinates, rattlers and how many strings reached
     /// them (for re-finding).
     saddles: Vec<Vec<Found>>,
@@ -104,7 +109,15 @@ fn run_method(
         let t0 = Instant::now();
         let attempts: Vec<StringAttempt> = (0..strings)
             .into_par_iter()
-            .map(|k| run_string(disks, start, p, k, string_seed(run_seed, m as u64, k)))
+            .map(|k| {
+                let slot = StringSlot {
+                    run: run_seed,
+                    minimum: m as u64,
+                    string: k,
+                    strings,
+                };
+                run_string(disks, start, p, slot)
+            })
             .collect();
         let mut unique: Vec<usize> = Vec::new();
         let mut reached: Vec<usize> = Vec::new();
@@ -192,6 +205,8 @@ fn run_method(
                 t.descents_agree += usize::from(agree == Some(true));
                 t.near_is_start += usize::from(c.near_is_start);
                 t.barriers.push(s.energy - start.energy);
+                t.string_barriers
+                    .extend(std::iter::repeat_n(s.energy - start.energy, times));
             }
             let (r, _) = jamming::rattlers(disks, &s.coords);
             mine.push((s.coords.clone(), r, times));
@@ -343,6 +358,11 @@ fn main() {
         let (n, m) = (paper_log.len() as f64, log(&other.barriers).len() as f64);
         1.358 * ((n + m) / (n * m)).sqrt()
     };
+    // Per verified string. Strings that reach the same saddle, or start from the same minimum,
+    // are not independent samples, so the asymptotic critical value does not apply (paper mode
+    // against itself exceeds it): paper seed 2 against paper is the scale.
+    let per_string = |other: &Tally| ks(&log(&paper.string_barriers), &log(&other.string_barriers));
+    let (ks_strings, ks_strings_noise) = (per_string(&fast), per_string(&paper2));
     let wide_name = format!("fast x{wide}");
     let wide_refind = fast_wide
         .as_ref()
@@ -422,6 +442,9 @@ fn main() {
         ks_critical(&fast),
         ks_critical(&paper2)
     );
+    println!(
+        "KS distance of log10 barriers per verified string (the saddle each string reached; the strings are not independent samples, so no critical value): fast vs paper {ks_strings:.3}, paper seed 2 vs paper {ks_strings_noise:.3}"
+    );
     if let (Some(w), Some(((hit, _, hit2, _), ks_wide))) = (&fast_wide, wide_refind) {
         println!(
             "{wide_name} ({} strings per minimum): {:.1}x fewer force evaluations per verified saddle than paper, re-found {hit} of {paper_total} ({:.0}%), of the {paper_twice} reached twice {hit2} ({:.0}%), KS vs paper {ks_wide:.3} ({:.3}), {:.2}x paper's force evaluations in all",
@@ -448,8 +471,10 @@ fn main() {
         "minima": n_minima, "strings_per_minimum": strings, "threads": rayon::current_num_threads(),
         "methods": json_rows,
         "fast_vs_paper": {"evals_per_verified_ratio": ratio, "refound": refound, "paper_unique": paper_total,
-            "refound_of_reached_twice": refound2, "paper_reached_twice": paper_twice, "ks_log10_barriers": ks_barriers},
-        "paper_seed2_vs_paper": {"refound": noise, "refound_of_reached_twice": noise2, "ks_log10_barriers": ks_noise},
+            "refound_of_reached_twice": refound2, "paper_reached_twice": paper_twice, "ks_log10_barriers": ks_barriers,
+            "ks_log10_barriers_per_string": ks_strings},
+        "paper_seed2_vs_paper": {"refound": noise, "refound_of_reached_twice": noise2, "ks_log10_barriers": ks_noise,
+            "ks_log10_barriers_per_string": ks_strings_noise},
         "fast_wide_vs_paper": wide_refind.map(|((hit, _, hit2, _), k)| json!({"strings_per_minimum": wide * strings,
             "refound": hit, "refound_of_reached_twice": hit2, "ks_log10_barriers": k})),
     });

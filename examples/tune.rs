@@ -22,7 +22,7 @@
 mod common;
 
 use hydra_batch::explore::{
-    run_string, string_seed, Method, MinimumState, Outcome, SearchParams, StringAttempt,
+    run_string, Method, MinimumState, Outcome, SearchParams, StringAttempt, StringSlot,
 };
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::identity::Identity;
@@ -64,7 +64,13 @@ fn main() {
     if let Ok(k) = std::env::var("HYDRA_TUNE_TRACE") {
         let (m, k) = k.split_once(':').expect("m:k");
         let m: usize = m.parse().expect("minimum");
-        trace(&disks, &minima[m], &p, ids[m], k.parse().expect("string index"));
+        let slot = StringSlot {
+            run: run_seed,
+            minimum: ids[m],
+            string: k.parse().expect("string index"),
+            strings,
+        };
+        trace(&disks, &minima[m], &p, slot);
         return;
     }
     let id = Identity::default();
@@ -76,7 +82,15 @@ fn main() {
     for (m, start) in minima.iter().enumerate() {
         let attempts: Vec<StringAttempt> = (0..strings)
             .into_par_iter()
-            .map(|k| run_string(&disks, start, &p, k, string_seed(run_seed, ids[m], k)))
+            .map(|k| {
+                let slot = StringSlot {
+                    run: run_seed,
+                    minimum: ids[m],
+                    string: k,
+                    strings,
+                };
+                run_string(&disks, start, &p, slot)
+            })
             .collect();
         let mut mine: Vec<(Vec<f64>, Vec<bool>)> = Vec::new();
         for a in &attempts {
@@ -130,13 +144,21 @@ fn main() {
         let text = std::fs::read_to_string(&path).expect("reference saddles");
         let reference: Saddles = serde_json::from_str(&text).expect("reference json");
         let (mut total, mut hit) = (0, 0);
-        for (theirs, ours) in reference.iter().zip(&found) {
-            for (c, r) in theirs {
+        let mut missed = Vec::new();
+        for (m, (theirs, ours)) in reference.iter().zip(&found).enumerate() {
+            for (i, (c, r)) in theirs.iter().enumerate() {
                 total += 1;
-                hit += usize::from(ours.iter().any(|(oc, or)| id.same(oc, or, c, r)));
+                if ours.iter().any(|(oc, or)| id.same(oc, or, c, r)) {
+                    hit += 1;
+                } else {
+                    missed.push(format!("{m}:{i}"));
+                }
             }
         }
-        println!("  re-found {hit} of {total} reference saddles");
+        println!(
+            "  re-found {hit} of {total} reference saddles; missed {}",
+            missed.join(" ")
+        );
         // Barrier distributions of the unique saddles: log10 (E_saddle - E_minimum).
         let barriers = |set: &Saddles| -> Vec<f64> {
             set.iter()
@@ -152,6 +174,17 @@ fn main() {
             .map(|&x| (cdf(&a, x) - cdf(&b, x)).abs())
             .fold(0.0, f64::max);
         println!("  KS distance of log10 barriers of unique saddles against the reference: {ks:.3}");
+        let quartiles = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(f64::total_cmp);
+            let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+            format!("{:.2} / {:.2} / {:.2}", q(0.25), q(0.5), q(0.75))
+        };
+        println!(
+            "  log10 barrier quartiles: reference {}, these {}",
+            quartiles(&a),
+            quartiles(&b)
+        );
     }
     if let Ok(path) = std::env::var("HYDRA_TUNE_SAVE") {
         std::fs::write(&path, serde_json::to_string(&found).expect("json")).expect("save");
@@ -179,20 +212,13 @@ fn store_minima(disks: &HertzDisks, path: &str, count: usize) -> Vec<(u64, Minim
         .collect()
 }
 
-/// `HYDRA_TUNE_TRACE=m:k`: the climb of string k from the minimum of seed id m (its index, or
-/// its store id), with run seed 1.
-pub fn trace(disks: &HertzDisks, start: &MinimumState, p: &SearchParams, m: u64, k: u64) {
+/// `HYDRA_TUNE_TRACE=m:k`: the climb of string k from the m-th minimum (its seeds from the
+/// minimum's index, or its store id, and the run seed).
+pub fn trace(disks: &HertzDisks, start: &MinimumState, p: &SearchParams, slot: StringSlot) {
     use hydra_batch::numerics::linalg::{dot, spectrum};
     use hydra_batch::numerics::saddle::count_negative;
     use hydra_batch::numerics::string;
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(string_seed(1, m, k));
-    let nr = start.jamming.non_rattlers();
-    let disk = nr[rng.gen_range(0..nr.len())];
-    let theta = rng.gen::<f64>() * std::f64::consts::TAU;
-    let mut end = start.coords.clone();
-    end[2 * disk] += p.kick * theta.cos();
-    end[2 * disk + 1] += p.kick * theta.sin();
+    let (_, _, end) = hydra_batch::explore::kick(disks, start, p, slot);
     let mut it = 0u64;
     let mut test = |x: &[f64], tau: &[f64], fmax: f64| -> bool {
         it += 20;

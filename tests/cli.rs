@@ -465,7 +465,9 @@ fn check_saddles(
         // not enforce it, and a climbing string can cross a ridge (an index-2 region) to a saddle
         // that does not border the start's basin, in paper mode too (32 of its 41 unique saddles
         // on the tradeoff benchmark's minima border the start; from this test's minimum, seed 4:
-        // 3 of 4). Strict: at least half of them (checked after the loop).
+        // 3 of 4). In fast mode 70% of the paper job's edges border their start (1461 of 2092),
+        // so a sample of 7 saddles has fewer than half in 13% of draws and fewer than a quarter
+        // in 0.4% (binomial). Strict: at least a quarter (checked after the loop).
         let near_is_start = s["near_is_start"].as_bool().expect("near_is_start");
         bordering += usize::from(near_is_start);
         if !near_is_start {
@@ -558,7 +560,7 @@ fn check_saddles(
         );
     }
     assert!(
-        !strict || 2 * bordering >= saddles.len(),
+        !strict || 4 * bordering >= saddles.len(),
         "{what}: the near side descends to the start for only {bordering} of {} saddles",
         saddles.len()
     );
@@ -1201,7 +1203,7 @@ fn regression_paper_strings_from_paper_minimum_truncate_to_nothing() {
 /// energy equals the minimum's to round-off. A decrease at round-off level is not a decrease.
 #[test]
 fn regression_truncation_at_roundoff_level() {
-    use hydra_batch::explore::{characterise, run_string, string_seed, Outcome, SearchParams};
+    use hydra_batch::explore::{characterise, run_string, Outcome, SearchParams, StringSlot};
     use hydra_batch::model::HertzDisks;
     let dir = tempfile::tempdir().unwrap();
     let (_, m) = random_minimum(dir.path());
@@ -1211,7 +1213,13 @@ fn regression_truncation_at_roundoff_level() {
     let e0 = oracle::energy(&start.coords);
     let mut bad = Vec::new();
     for k in 0..8 {
-        let a = run_string(&disks, &start, &p, k, string_seed(1, 0, k));
+        let slot = StringSlot {
+            run: 1,
+            minimum: 0,
+            string: k,
+            strings: 8,
+        };
+        let a = run_string(&disks, &start, &p, slot);
         if a.outcome != Outcome::TruncatedToNothing {
             continue;
         }
@@ -1340,7 +1348,8 @@ fn regression_saddles_accepts_a_saddle_as_start() {
 /// saddle (one found here rises 44% at 0.01). The "near" descent then ended at another minimum
 /// (near_is_start false, so the recorded edge start -> far was not an edge of the landscape), and
 /// the reported path rose above the saddle. Now the push shrinks until it goes downhill. Case: from
-/// the far minimum of saddle 0 of the seed-1 chain, the strings of seed 3.
+/// the far minimum of saddle 0 of the seed-1 chain, the strings of seed 3, with the paper's iid
+/// kicks (the case was found before fast mode's kicks were stratified).
 #[test]
 fn regression_fast_connect_pushes_uphill() {
     let dir = tempfile::tempdir().unwrap();
@@ -1356,12 +1365,24 @@ fn regression_fast_connect_pushes_uphill() {
             "--seed",
             "1",
             "--no-paths",
+            "--kicks",
+            "random",
         ],
         &out_file,
     );
     let spec = format!("{}#/saddles/0/far_minimum", path_str(&out_file));
     let out = run_json(
-        &["saddles", "--from", &spec, "--strings", "2", "--seed", "3"],
+        &[
+            "saddles",
+            "--from",
+            &spec,
+            "--strings",
+            "2",
+            "--seed",
+            "3",
+            "--kicks",
+            "random",
+        ],
         &dir.path().join("f.json"),
     );
     let mut problems = Vec::new();

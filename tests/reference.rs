@@ -8,8 +8,7 @@
 //! `cargo test --test reference -- --ignored --nocapture`.
 
 use hydra_batch::explore::{
-    characterise, connect, run_string, string_seed, Method, MinimumState, Outcome, SearchParams,
-    StringAttempt,
+    characterise, connect, run_string, Method, MinimumState, Outcome, SearchParams, StringAttempt, StringSlot,
 };
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::identity::Identity;
@@ -491,7 +490,15 @@ fn refind(
     let t0 = Instant::now();
     let attempts: Vec<StringAttempt> = (0..strings)
         .into_par_iter()
-        .map(|k| run_string(&disks, &start, &p, k, string_seed(seed, 0, k)))
+        .map(|k| {
+            let slot = StringSlot {
+                run: seed,
+                minimum: 0,
+                string: k,
+                strings,
+            };
+            run_string(&disks, &start, &p, slot)
+        })
         .collect();
     let climb_seconds = t0.elapsed().as_secs_f64();
     let mut first: Vec<Option<usize>> = vec![None; refs.len()];
@@ -682,10 +689,15 @@ fn uphill_steps_rescue_hand_off_refinements() {
     let pairs: Vec<(StringAttempt, StringAttempt)> = (0..32u64)
         .into_par_iter()
         .map(|k| {
-            let seed = string_seed(1, 0, k);
+            let slot = StringSlot {
+                run: 1,
+                minimum: 0,
+                string: k,
+                strings: 32,
+            };
             (
-                run_string(&disks, &start, &without, k, seed),
-                run_string(&disks, &start, &with, k, seed),
+                run_string(&disks, &start, &without, slot),
+                run_string(&disks, &start, &with, slot),
             )
         })
         .collect();

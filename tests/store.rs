@@ -1692,6 +1692,11 @@ fn refuses_bad_job_files() {
             vec!["params.climb.images"],
         ),
         (
+            "unknown kicks",
+            with(&|v| v["params"] = json!({"kicks": "sideways"})),
+            vec!["field `params.kicks`", "expected `random` or `stratified`"],
+        ),
+        (
             "zero strings",
             with(&|v| v["strings_per_minimum"] = json!(0)),
             vec!["field `strings_per_minimum`"],

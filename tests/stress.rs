@@ -26,8 +26,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use hydra_batch::explore::{
-    characterise, connect, find_minimum, run_string, string_seed, Method, MinimizeParams, MinimumState,
-    Outcome, SearchParams, StringAttempt,
+    characterise, connect, find_minimum, run_string, Method, MinimizeParams, MinimumState, Outcome,
+    SearchParams, StringAttempt, StringSlot,
 };
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::jamming::Label;
@@ -997,6 +997,16 @@ fn saddle_outcome(o: Outcome) -> bool {
     matches!(o, Outcome::Saddle | Outcome::WrongIndex)
 }
 
+/// String `string` of 64 from minimum 1 in a run with seed 17.
+fn slot(string: u64) -> StringSlot {
+    StringSlot {
+        run: 17,
+        minimum: 1,
+        string,
+        strings: 64,
+    }
+}
+
 /// `run_string` returns an outcome of the fixed list; a non-finite start ends NonFinite or
 /// LeftBox; a stationary point is finite and in the box, and a saddle has index 1.
 fn check_string(
@@ -1005,8 +1015,7 @@ fn check_string(
     p: &SearchParams,
     string: u64,
 ) -> Result<StringAttempt, String> {
-    let seed = string_seed(17, 1, string);
-    let a = run_string(d, start, p, string, seed);
+    let a = run_string(d, start, p, slot(string));
     let what = format!("string {string} ({:?})", a.outcome);
     if !Outcome::ALL.contains(&a.outcome) {
         return Err(format!("{what}: outcome outside the list"));
@@ -1427,7 +1436,7 @@ fn regression_saddle_with_nonfinite_eigenvalues() {
     let (name, p) = &search[inp.search];
     assert_eq!(name, "Fast kick 0.49");
     let start = characterise(&d, &x);
-    let a = run_string(&d, &start, p, inp.seed % 64, string_seed(17, 1, inp.seed % 64));
+    let a = run_string(&d, &start, p, slot(inp.seed % 64));
     let sp = a.saddle.as_ref().expect("a stationary point");
     assert!(
         finite(&sp.lowest_eigenvalues) && finite(&sp.unstable_mode),

@@ -3,7 +3,7 @@
 use super::CliError;
 use crate::config::{self, Configuration};
 use crate::explore::{
-    self, Connection, Method, MinimizeParams, MinimumState, Outcome, SearchParams, StringAttempt,
+    self, Connection, Kicks, Method, MinimizeParams, MinimumState, Outcome, SearchParams, StringAttempt,
 };
 use crate::model::{HertzDisks, Landscape};
 use crate::numerics::jamming::Jamming;
@@ -58,6 +58,11 @@ pub struct SaddlesArgs {
     /// Images of the climbing string (default 30 for paper, 16 for fast).
     #[arg(long)]
     pub images: Option<usize>,
+    /// random: each string draws its disk and direction on its own (the paper); stratified: the
+    /// strings share the disks out in turn and each disk's directions in equal sectors (default:
+    /// random for paper, stratified for fast).
+    #[arg(long, value_enum)]
+    pub kicks: Option<Kicks>,
     /// Iteration cap of a climbing string (default 5e5 for paper, 2e4 for fast).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub max_iter: Option<u64>,
@@ -209,6 +214,9 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
     if let Some(m) = args.max_iter {
         p.climb.max_iter = m;
     }
+    if let Some(kicks) = args.kicks {
+        p.kicks = kicks;
+    }
     let disks = &c.disks;
     let start = explore::characterise(disks, &c.coords);
     if start.max_force > START_MAX_FORCE {
@@ -236,7 +244,15 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
     let attempts: Vec<StringAttempt> = pool.install(|| {
         (0..args.strings)
             .into_par_iter()
-            .map(|k| explore::run_string(disks, &start, &p, k, explore::string_seed(args.seed, 0, k)))
+            .map(|k| {
+                let slot = explore::StringSlot {
+                    run: args.seed,
+                    minimum: 0,
+                    string: k,
+                    strings: args.strings,
+                };
+                explore::run_string(disks, &start, &p, slot)
+            })
             .collect()
     });
     // Unique saddles, in string order, by the identity rule (with the saddles' own rattlers).

@@ -2,12 +2,13 @@
 //!
 //! Pure functions that return values: nothing here writes to a store or spawns threads of its
 //! own (the caller decides how to run strings in parallel). Every random choice comes from a
-//! generator seeded by [`string_seed`], so a string's result depends only on (run seed, minimum,
-//! string index) and never on thread timing.
+//! generator seeded by [`string_seed`], so a string's result depends only on its
+//! [`StringSlot`] (run seed, minimum, string index, and the minimum's number of strings, which
+//! stratified kicks share out) and never on thread timing.
 
 mod params;
 
-pub use params::{DescentParams, HandOff, Method, MinimizeParams, SearchParams, StiffFlow};
+pub use params::{DescentParams, HandOff, Kicks, Method, MinimizeParams, SearchParams, StiffFlow};
 
 use crate::model::{max_abs, HertzDisks, Landscape, PairList};
 use crate::numerics::flow;
@@ -17,6 +18,7 @@ use crate::numerics::linalg::{count_below, dot, eigenvalues, spectrum};
 use crate::numerics::minimize::{self, Minimized, NewtonTarget};
 use crate::numerics::saddle::{count_negative, refine_saddle, refine_saddle_from};
 use crate::numerics::string::{self, Images, StringStop};
+use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -32,6 +34,34 @@ fn mix(mut z: u64) -> u64 {
 /// The seed of string `string` from minimum `minimum` in a run with seed `run`.
 pub fn string_seed(run: u64, minimum: u64, string: u64) -> u64 {
     mix(mix(mix(run) ^ minimum) ^ string)
+}
+
+/// Where a string sits among the strings of its minimum: its seed and its kick derive from this
+/// alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StringSlot {
+    /// The run's seed.
+    pub run: u64,
+    /// The minimum's id.
+    pub minimum: u64,
+    /// The string's index among the minimum's strings.
+    pub string: u64,
+    /// How many strings the minimum gets (stratified kicks share the disks and the directions
+    /// out among them).
+    pub strings: u64,
+}
+
+impl StringSlot {
+    /// The seed of the string's own generator: [`string_seed`] of (run, minimum, string).
+    pub fn seed(&self) -> u64 {
+        string_seed(self.run, self.minimum, self.string)
+    }
+
+    /// The seed shared by every string of the minimum (the order of its disks under stratified
+    /// kicks): that of a string index no run reaches.
+    fn shared_seed(&self) -> u64 {
+        string_seed(self.run, self.minimum, u64::MAX)
+    }
 }
 
 /// A minimum with its jamming analysis.
@@ -194,19 +224,40 @@ pub struct StringAttempt {
 }
 
 /// The kick of a string: which disk moves and in which direction.
-fn kick(
+///
+/// Stratified kicks (`Kicks::Stratified`): with the `n` candidate disks in an order shuffled by
+/// the minimum's shared seed, string `s` kicks disk `order[s mod n]`, its turn `t = s div n`
+/// among that disk's `m` strings, in the direction `theta = 2 pi (t + u) / m` with `u` uniform
+/// on [0, 1) from the string's own generator.
+///
+/// Returns the disk, the direction and the kicked copy of the minimum (the end of the initial
+/// string).
+pub fn kick(
     disks: &HertzDisks,
     start: &MinimumState,
     p: &SearchParams,
-    rng: &mut ChaCha8Rng,
+    slot: StringSlot,
 ) -> (usize, f64, Vec<f64>) {
-    let candidates: Vec<usize> = if p.kick_rattlers || start.jamming.rattlers.iter().all(|&r| r) {
+    let rng = &mut ChaCha8Rng::seed_from_u64(slot.seed());
+    let mut candidates: Vec<usize> = if p.kick_rattlers || start.jamming.rattlers.iter().all(|&r| r) {
         (0..disks.n()).collect()
     } else {
         start.jamming.non_rattlers()
     };
-    let disk = candidates[rng.gen_range(0..candidates.len())];
-    let theta = rng.gen::<f64>() * std::f64::consts::TAU;
+    let (disk, theta) = match p.kicks {
+        Kicks::Random => {
+            let disk = candidates[rng.gen_range(0..candidates.len())];
+            (disk, rng.gen::<f64>() * std::f64::consts::TAU)
+        }
+        Kicks::Stratified => {
+            candidates.shuffle(&mut ChaCha8Rng::seed_from_u64(slot.shared_seed()));
+            let n = candidates.len() as u64;
+            let (s, strings) = (slot.string, slot.strings.max(slot.string + 1));
+            let (turn, turns) = (s / n, strings / n + u64::from(s % n < strings % n));
+            let theta = (turn as f64 + rng.gen::<f64>()) / turns as f64 * std::f64::consts::TAU;
+            (candidates[(s % n) as usize], theta)
+        }
+    };
     let mut end = start.coords.clone();
     end[2 * disk] += p.kick * theta.cos();
     end[2 * disk + 1] += p.kick * theta.sin();
@@ -222,20 +273,19 @@ fn in_box(disks: &HertzDisks) -> impl Fn(&[f64]) -> bool + '_ {
     }
 }
 
-/// Run climbing string number `string` from `start` with seed `seed`, then verify what it
-/// converged to: the reference code's index count at the climbing image, a P-RFO refinement
-/// (following the string's tangent) to max force below `refine.accept`, and the index by the full
-/// Hessian at the refined point with threshold `negative_tol`.
+/// Run the climbing string of `slot` from `start`, then verify what it converged to: the
+/// reference code's index count at the climbing image, a P-RFO refinement (following the string's
+/// tangent) to max force below `refine.accept`, and the index by the full Hessian at the refined
+/// point with threshold `negative_tol`.
 pub fn run_string(
     disks: &HertzDisks,
     start: &MinimumState,
     p: &SearchParams,
-    string: u64,
-    seed: u64,
+    slot: StringSlot,
 ) -> StringAttempt {
     let t0 = Instant::now();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (kick_disk, kick_theta, end) = kick(disks, start, p, &mut rng);
+    let (string, seed) = (slot.string, slot.seed());
+    let (kick_disk, kick_theta, end) = kick(disks, start, p, slot);
     // Cost of the refinements tried during the climb, and the one that succeeded.
     let mut cost = (0u64, 0u64, 0u64);
     let mut handed: Option<Minimized> = None;
@@ -810,6 +860,111 @@ pub fn connect(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testdata::start_minimum;
+    use std::collections::BTreeMap;
+
+    /// The kicks of `strings` strings of one minimum: (disk, direction) in string order.
+    fn kicks_of(
+        disks: &HertzDisks,
+        start: &MinimumState,
+        p: &SearchParams,
+        run: u64,
+        strings: u64,
+    ) -> Vec<(usize, f64)> {
+        (0..strings)
+            .map(|string| {
+                let slot = StringSlot {
+                    run,
+                    minimum: 9,
+                    string,
+                    strings,
+                };
+                let (disk, theta, end) = kick(disks, start, p, slot);
+                // The end of the initial string is the minimum with that disk moved by the kick.
+                for (i, (&e, &s)) in end.iter().zip(&start.coords).enumerate() {
+                    let want = match (i / 2 == disk, i % 2) {
+                        (false, _) => s,
+                        (true, 0) => s + p.kick * theta.cos(),
+                        (true, _) => s + p.kick * theta.sin(),
+                    };
+                    assert_eq!(e, want, "coordinate {i} of string {string}'s kick");
+                }
+                (disk, theta)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn stratified_kicks_share_the_disks_and_the_directions_out_evenly() {
+        let disks = HertzDisks::paper();
+        let mut start = characterise(&disks, &start_minimum());
+        // Two rattlers of our choosing: 17 candidate disks.
+        start.jamming.rattlers = (0..disks.n()).map(|i| i == 3 || i == 7).collect();
+        let p = SearchParams::fast();
+        assert_eq!(p.kicks, Kicks::Stratified);
+        assert!(!p.kick_rattlers);
+        let n = 17u64;
+        let mut kicked_by_small_runs = std::collections::BTreeSet::new();
+        for strings in [1u64, 5, 16, 17, 18, 128, 130] {
+            for run in 1..=20u64 {
+                let kicks = kicks_of(&disks, &start, &p, run, strings);
+                assert_eq!(kicks, kicks_of(&disks, &start, &p, run, strings));
+                let mut per_disk: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+                for &(disk, theta) in &kicks {
+                    assert!(disk != 3 && disk != 7, "rattler {disk} kicked");
+                    per_disk.entry(disk).or_default().push(theta);
+                }
+                assert_eq!(per_disk.len() as u64, strings.min(n), "{strings} strings");
+                for (disk, thetas) in &mut per_disk {
+                    let m = thetas.len() as u64;
+                    assert!(
+                        m == strings / n || m == strings.div_ceil(n),
+                        "{strings} strings: disk {disk} kicked {m} times"
+                    );
+                    // One direction in each of the disk's m equal sectors.
+                    thetas.sort_by(f64::total_cmp);
+                    for (i, &theta) in thetas.iter().enumerate() {
+                        let sector = theta / std::f64::consts::TAU * m as f64;
+                        assert!(
+                            (i as f64..(i + 1) as f64).contains(&sector),
+                            "{strings} strings: disk {disk}'s kick {i} of {m} at {theta}"
+                        );
+                    }
+                }
+                if strings == 5 {
+                    kicked_by_small_runs.extend(per_disk.into_keys());
+                }
+            }
+        }
+        // Which disks a few strings kick depends on the run, not on the disks' numbering.
+        assert_eq!(kicked_by_small_runs.len() as u64, n);
+        // Other runs, other directions.
+        assert_ne!(
+            kicks_of(&disks, &start, &p, 1, 128),
+            kicks_of(&disks, &start, &p, 2, 128)
+        );
+    }
+
+    #[test]
+    fn random_kicks_depend_on_the_strings_own_seed_alone() {
+        let disks = HertzDisks::paper();
+        let start = characterise(&disks, &start_minimum());
+        let p = SearchParams::paper();
+        assert_eq!(p.kicks, Kicks::Random);
+        let kicks = kicks_of(&disks, &start, &p, 1, 128);
+        assert_eq!(kicks[..16], kicks_of(&disks, &start, &p, 1, 16)[..]);
+        // The paper's draw: disk and direction from the first two numbers of the string's
+        // generator.
+        for (k, &(disk, theta)) in kicks.iter().enumerate() {
+            let mut rng = ChaCha8Rng::seed_from_u64(string_seed(1, 9, k as u64));
+            assert_eq!(disk, rng.gen_range(0..disks.n()));
+            assert_eq!(theta, rng.gen::<f64>() * std::f64::consts::TAU);
+        }
+        // An iid draw does not share 128 strings out as evenly as the stratified one.
+        let mut counts = vec![0; disks.n()];
+        kicks.iter().for_each(|&(d, _)| counts[d] += 1);
+        assert!(counts.iter().max().unwrap() - counts.iter().min().unwrap() > 1);
+    }
 
     #[test]
     fn maxima_with_hysteresis() {

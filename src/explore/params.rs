@@ -19,6 +19,24 @@ pub enum Method {
     Fast,
 }
 
+/// How the strings of one minimum choose their kicks.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Kicks {
+    /// Each string draws its disk and its direction on its own (the paper). Absent in the
+    /// parameters of stores made before stratified kicks existed, so they resume as they began.
+    #[default]
+    Random,
+    /// The strings share the kicked disks out in turn, in an order shuffled once per minimum,
+    /// and each disk's directions in equal sectors, one direction drawn uniformly in each. Every
+    /// disk gets its share, and its kicks cannot crowd one side while another goes untried: the
+    /// largest empty arc among `m` iid directions is `H_m / m` of the circle on average (`H_m`
+    /// the harmonic number: 0.34 for m = 8), among stratified ones at most `2 / m` (0.25).
+    Stratified,
+}
+
 /// How to minimise from an arbitrary configuration.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -143,6 +161,8 @@ pub struct SearchParams {
     /// Kick any disk (the paper) or only non-rattlers of the minimum (a kicked rattler moves
     /// nothing and the string ends at once at an index-0 point).
     pub kick_rattlers: bool,
+    #[serde(default)]
+    pub kicks: Kicks,
     pub hand_off: Option<HandOff>,
     pub refine: RefineParams,
     /// At a refined saddle (max force below `refine.accept`), eigenvalues below `-negative_tol`
@@ -164,6 +184,7 @@ impl SearchParams {
             climb: ClimbParams::default(),
             kick: 0.04,
             kick_rattlers: true,
+            kicks: Kicks::Random,
             hand_off: None,
             refine: RefineParams::default(),
             negative_tol: 1e-8,
@@ -186,7 +207,7 @@ impl SearchParams {
         }
     }
 
-    /// The fast method: 16 images; an adaptive climbing step (at most 1.6 / lambda_max of the
+    /// The fast method: stratified kicks of non-rattlers; 16 images; an adaptive climbing step (at most 1.6 / lambda_max of the
     /// start's Hessian and 1.0, and no disk moving more than 1e-3 in one step); a cap of 2e4
     /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted), which may take 2
     /// steps that raise |g|; single descents with a Newton polish.
@@ -210,6 +231,7 @@ impl SearchParams {
                 ..paper.climb
             },
             kick_rattlers: false,
+            kicks: Kicks::Stratified,
             hand_off: Some(HandOff {
                 every: 20,
                 max_force: 1e-4,
@@ -251,18 +273,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parameters_stored_before_the_stiff_switch_read_as_without_it() {
+    fn parameters_stored_before_the_stiff_switch_and_stratified_kicks_read_as_without_them() {
         let mut v = serde_json::to_value(SearchParams::fast()).expect("encodes");
         assert!(v["descent"]["stiff"].is_object());
         v["descent"].as_object_mut().expect("an object").remove("stiff");
+        v.as_object_mut().expect("an object").remove("kicks");
         let old: SearchParams = serde_json::from_value(v).expect("decodes");
         assert_eq!(old.descent.stiff, None);
+        assert_eq!(old.kicks, Kicks::Random);
         assert_eq!(
             SearchParams {
                 descent: DescentParams {
                     stiff: SearchParams::fast().descent.stiff,
                     ..old.descent
                 },
+                kicks: Kicks::Stratified,
                 ..old
             },
             SearchParams::fast()

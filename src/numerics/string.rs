@@ -569,6 +569,7 @@ pub fn relax<L: Landscape + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testdata::start_minimum;
     use rand::{Rng, SeedableRng};
 
     #[test]
@@ -926,21 +927,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    fn start_minimum() -> Vec<f64> {
-        let text = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/start-minimum.json"
-        ))
-        .expect("tests/data/start-minimum.json");
-        let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
-        json["coords"]
-            .as_array()
-            .expect("coords")
-            .iter()
-            .map(|c| c.as_f64().expect("number"))
-            .collect()
     }
 
     /// `climb` gives the frozen loop's string to the bit, with its step halved where the frozen

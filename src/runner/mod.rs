@@ -218,10 +218,15 @@ fn explore_loop(
             let (tx, rx) = mpsc::channel();
             for k in 0..strings {
                 let (tx, start, disks) = (tx.clone(), Arc::clone(&start), disks.clone());
-                let seed = explore::string_seed(job.seed, id as u64, k);
+                let slot = explore::StringSlot {
+                    run: job.seed,
+                    minimum: id as u64,
+                    string: k,
+                    strings,
+                };
                 pool.spawn(move || {
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        explore::run_string(&disks, &start, &params, k, seed)
+                        explore::run_string(&disks, &start, &params, slot)
                     }))
                     .map_err(|p| (k, panic_message(p)));
                     let _ = tx.send(result);
