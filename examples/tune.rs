@@ -10,7 +10,8 @@
 //! `HYDRA_TUNE_MINIMA` (3) and `HYDRA_TUNE_STRINGS` (32) set the sample; `HYDRA_TUNE_SEED` (1) the
 //! run seed of the strings; `HYDRA_TUNE_STORE=path.db` takes the first minima that the run in
 //! that store explored instead, their ids seeding the strings: with the job's seed and strings per
-//! minimum these are the store's own strings (the same force evaluations as its
+//! minimum (and the store's parameters: `HYDRA_TUNE='{"kicks": "random"}'` for a store made
+//! before stratified kicks) these are the store's own strings (the same force evaluations as its
 //! `string_attempts`), a sample of the job's real minima to tune on. `HYDRA_TUNE_LIST=1` prints
 //! every string's outcome, iterations and saddle energy (to compare two parameter sets string by
 //! string); `HYDRA_TUNE_TRACE=m:k` follows string k of the m-th minimum every 20 iterations

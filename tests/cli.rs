@@ -465,9 +465,10 @@ fn check_saddles(
         // not enforce it, and a climbing string can cross a ridge (an index-2 region) to a saddle
         // that does not border the start's basin, in paper mode too (32 of its 41 unique saddles
         // on the tradeoff benchmark's minima border the start; from this test's minimum, seed 4:
-        // 3 of 4). In fast mode 70% of the paper job's edges border their start (1461 of 2092),
-        // so a sample of 7 saddles has fewer than half in 13% of draws and fewer than a quarter
-        // in 0.4% (binomial). Strict: at least a quarter (checked after the loop).
+        // 3 of 4). Strict: at least half of them in paper mode; in fast mode, where 68% of the
+        // paper job's edges border their start (1493 of 2201), a quarter: a sample of 7 saddles
+        // has fewer than half in 16% of draws, fewer than a quarter in 0.6% (binomial). Checked
+        // after the loop.
         let near_is_start = s["near_is_start"].as_bool().expect("near_is_start");
         bordering += usize::from(near_is_start);
         if !near_is_start {
@@ -560,7 +561,7 @@ fn check_saddles(
         );
     }
     assert!(
-        !strict || 4 * bordering >= saddles.len(),
+        !strict || (if what == "fast" { 4 } else { 2 }) * bordering >= saddles.len(),
         "{what}: the near side descends to the start for only {bordering} of {} saddles",
         saddles.len()
     );

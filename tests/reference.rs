@@ -656,12 +656,13 @@ fn paper_and_fast_mode_refind_reference_saddles() {
 ///
 /// The seeds are chosen: saddle 5 is reached only by kicks of disk 14 (in the corner) at angles
 /// of about 5.3-5.9 rad, 0.5 % of paper-mode strings; 512 paper strings of seeds 1-4 held none
-/// such kick. Seed 12 has two (strings 2 and 21). Fast mode kicks only non-rattlers, so its kicks
-/// differ; seed 1 reaches saddle 5 there, seed 12 does not.
+/// such kick. Seed 12 has two (strings 2 and 21). Fast mode's kicks are stratified over the
+/// non-rattlers, so they differ: seed 1 misses saddle 5 there (it reached it with independent
+/// kicks), seeds 2, 3 and 4 reach it.
 #[test]
 #[ignore]
 fn all_reference_saddles_with_128_strings() {
-    for (method, seed) in [(Method::Paper, 12), (Method::Fast, 1)] {
+    for (method, seed) in [(Method::Paper, 12), (Method::Fast, 2)] {
         let found = refind(method, 128, seed);
         check_refound(method, &found);
         let ids: Vec<usize> = found.iter().map(|f| f.0 + 1).collect();

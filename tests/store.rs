@@ -10,6 +10,7 @@
 //! `bug_same_saddle_stored_twice` is ignored: it shows a known limitation of the identity rule (see its
 //! comment); run them with `cargo test --test store -- --ignored bug_`.
 
+use hydra_batch::explore;
 use hydra_batch::job::Job;
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::store::{APPLICATION_ID, SCHEMA_VERSION};
@@ -610,6 +611,40 @@ fn check_invariants(db: &Path) -> Facts {
         }
     }
 
+    // String attempts: each stored kick is the library's for the string's slot (the run passes
+    // the job's seed and strings per minimum, whatever the workers and interruptions).
+    {
+        let list: Vec<(i64, i64, i64, f64, String)> = c
+            .prepare(
+                "SELECT a.minimum, a.string_index, a.kick_disk, a.kick_theta, m.coords
+                 FROM string_attempts a JOIN minima m ON m.id = a.minimum
+                 ORDER BY a.minimum, a.string_index",
+            )
+            .unwrap()
+            .query_map([], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+            })
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
+        let mut start: Option<(i64, explore::MinimumState)> = None;
+        for (minimum, string, disk, theta, coords) in list {
+            let what = format!("attempt ({minimum}, {string})");
+            if start.as_ref().map(|s| s.0) != Some(minimum) {
+                let x = parse_coords(&coords, &what);
+                start = Some((minimum, explore::characterise(&disks, &x)));
+            }
+            let slot = explore::StringSlot {
+                run: job.seed,
+                minimum: minimum as u64,
+                string: string as u64,
+                strings: job.strings_per_minimum,
+            };
+            let (d, t, _) = explore::kick(&disks, &start.as_ref().unwrap().1, &job.params, slot);
+            assert_eq!((disk, theta.to_bits()), (d as i64, t.to_bits()), "{what}: kick");
+        }
+    }
+
     // String attempts: every explored minimum has all its strings, nothing else has any.
     {
         type AttRow = (i64, i64, String, Option<i64>, bool, i64);
@@ -1191,11 +1226,12 @@ fn regression_migration_leaves_log10_null_for_old_rows() {
     let c = open_ro(&db);
     let nulls = int(
         &c,
-        "SELECT COUNT(*) FROM minimum_depth WHERE log10_energy IS NULL",
+        "SELECT COUNT(*) FROM minimum_depth WHERE log10_energy IS NULL AND energy > 0",
     );
+    // (A minimum of energy 0, a floppy state without overlaps, has no log10: NULL is right.)
     let edge_nulls = int(
         &c,
-        "SELECT COUNT(*) FROM barriers WHERE log10_barrier_forward IS NULL",
+        "SELECT COUNT(*) FROM barriers WHERE log10_barrier_forward IS NULL AND barrier_forward > 0",
     );
     assert_eq!(
         (nulls, edge_nulls),

@@ -26,7 +26,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use hydra_batch::explore::{
-    characterise, connect, find_minimum, run_string, Method, MinimizeParams, MinimumState, Outcome,
+    characterise, connect, find_minimum, run_string, Kicks, Method, MinimizeParams, MinimumState, Outcome,
     SearchParams, StringAttempt, StringSlot,
 };
 use hydra_batch::model::{HertzDisks, Landscape};
@@ -1435,6 +1435,11 @@ fn regression_saddle_with_nonfinite_eigenvalues() {
     let (_, search) = proptest_params();
     let (name, p) = &search[inp.search];
     assert_eq!(name, "Fast kick 0.49");
+    // The kicks the case was found with (before fast mode's were stratified).
+    let p = &SearchParams {
+        kicks: Kicks::Random,
+        ..*p
+    };
     let start = characterise(&d, &x);
     let a = run_string(&d, &start, p, slot(inp.seed % 64));
     let sp = a.saddle.as_ref().expect("a stationary point");

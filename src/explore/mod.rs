@@ -226,9 +226,11 @@ pub struct StringAttempt {
 /// The kick of a string: which disk moves and in which direction.
 ///
 /// Stratified kicks (`Kicks::Stratified`): with the `n` candidate disks in an order shuffled by
-/// the minimum's shared seed, string `s` kicks disk `order[s mod n]`, its turn `t = s div n`
-/// among that disk's `m` strings, in the direction `theta = 2 pi (t + u) / m` with `u` uniform
-/// on [0, 1) from the string's own generator.
+/// the minimum's shared generator, and a phase `phi_j` uniform on [0, 1) for the j-th of them from
+/// the same generator, string `s` kicks disk `order[j]`, `j = s mod n`, its turn `t = s div n`
+/// among that disk's `m` strings, in the direction `theta = 2 pi frac((t + u) / m + phi_j)` with
+/// `u` uniform on [0, 1) from the string's own generator. The phase makes each string's kick
+/// uniform over the disks and directions on its own, not only the minimum's strings together.
 ///
 /// Returns the disk, the direction and the kicked copy of the minimum (the end of the initial
 /// string).
@@ -239,7 +241,7 @@ pub fn kick(
     slot: StringSlot,
 ) -> (usize, f64, Vec<f64>) {
     let rng = &mut ChaCha8Rng::seed_from_u64(slot.seed());
-    let mut candidates: Vec<usize> = if p.kick_rattlers || start.jamming.rattlers.iter().all(|&r| r) {
+    let candidates: Vec<usize> = if p.kick_rattlers || start.jamming.rattlers.iter().all(|&r| r) {
         (0..disks.n()).collect()
     } else {
         start.jamming.non_rattlers()
@@ -250,18 +252,29 @@ pub fn kick(
             (disk, rng.gen::<f64>() * std::f64::consts::TAU)
         }
         Kicks::Stratified => {
-            candidates.shuffle(&mut ChaCha8Rng::seed_from_u64(slot.shared_seed()));
-            let n = candidates.len() as u64;
+            debug_assert!(slot.string < slot.strings, "{slot:?}");
+            let (order, phases) = stratification(candidates, slot);
+            let n = order.len() as u64;
             let (s, strings) = (slot.string, slot.strings.max(slot.string + 1));
-            let (turn, turns) = (s / n, strings / n + u64::from(s % n < strings % n));
-            let theta = (turn as f64 + rng.gen::<f64>()) / turns as f64 * std::f64::consts::TAU;
-            (candidates[(s % n) as usize], theta)
+            let (j, turn) = ((s % n) as usize, s / n);
+            let turns = strings / n + u64::from(s % n < strings % n);
+            let sector = (turn as f64 + rng.gen::<f64>()) / turns as f64;
+            (order[j], (sector + phases[j]).fract() * std::f64::consts::TAU)
         }
     };
     let mut end = start.coords.clone();
     end[2 * disk] += p.kick * theta.cos();
     end[2 * disk + 1] += p.kick * theta.sin();
     (disk, theta, end)
+}
+
+/// The minimum's order of its candidate disks under stratified kicks and the phase of each
+/// disk's sectors (a fraction of the circle), both from the generator of the slot's shared seed.
+fn stratification(mut candidates: Vec<usize>, slot: StringSlot) -> (Vec<usize>, Vec<f64>) {
+    let shared = &mut ChaCha8Rng::seed_from_u64(slot.shared_seed());
+    candidates.shuffle(shared);
+    let phases = candidates.iter().map(|_| shared.gen::<f64>()).collect();
+    (candidates, phases)
 }
 
 /// Whether every disk centre of `x` is inside the box.
@@ -915,19 +928,31 @@ mod tests {
                     per_disk.entry(disk).or_default().push(theta);
                 }
                 assert_eq!(per_disk.len() as u64, strings.min(n), "{strings} strings");
-                for (disk, thetas) in &mut per_disk {
+                let slot = StringSlot {
+                    run,
+                    minimum: 9,
+                    string: 0,
+                    strings,
+                };
+                let (order, phases) = stratification(start.jamming.non_rattlers(), slot);
+                for (disk, thetas) in &per_disk {
                     let m = thetas.len() as u64;
                     assert!(
                         m == strings / n || m == strings.div_ceil(n),
                         "{strings} strings: disk {disk} kicked {m} times"
                     );
-                    // One direction in each of the disk's m equal sectors.
-                    thetas.sort_by(f64::total_cmp);
-                    for (i, &theta) in thetas.iter().enumerate() {
-                        let sector = theta / std::f64::consts::TAU * m as f64;
+                    // One direction in each of the disk's m equal sectors, which start at the
+                    // disk's phase.
+                    let phase = phases[order.iter().position(|d| d == disk).expect("a candidate")];
+                    let mut sectors: Vec<f64> = thetas
+                        .iter()
+                        .map(|t| (t / std::f64::consts::TAU - phase).rem_euclid(1.0) * m as f64)
+                        .collect();
+                    sectors.sort_by(f64::total_cmp);
+                    for (i, &sector) in sectors.iter().enumerate() {
                         assert!(
-                            (i as f64..(i + 1) as f64).contains(&sector),
-                            "{strings} strings: disk {disk}'s kick {i} of {m} at {theta}"
+                            (sector - (i as f64 + 0.5)).abs() <= 0.5 + 1e-9,
+                            "{strings} strings: disk {disk}'s kick {i} of {m} in sector {sector}"
                         );
                     }
                 }
@@ -943,6 +968,21 @@ mod tests {
             kicks_of(&disks, &start, &p, 1, 128),
             kicks_of(&disks, &start, &p, 2, 128)
         );
+        // Each string's kick is uniform on its own: string 0 of 128 over 400 runs, by quadrant
+        // (100 expected in each; without the phases all would be in the first eighth).
+        let mut quadrants = [0; 4];
+        for run in 1..=400u64 {
+            let slot = StringSlot {
+                run,
+                minimum: 9,
+                string: 0,
+                strings: 128,
+            };
+            let (_, theta, _) = kick(&disks, &start, &p, slot);
+            assert!((0.0..std::f64::consts::TAU).contains(&theta), "{theta}");
+            quadrants[(theta / std::f64::consts::FRAC_PI_2) as usize] += 1;
+        }
+        assert!(quadrants.iter().all(|&q| q > 60), "{quadrants:?}");
     }
 
     #[test]

@@ -30,10 +30,11 @@ pub enum Kicks {
     #[default]
     Random,
     /// The strings share the kicked disks out in turn, in an order shuffled once per minimum,
-    /// and each disk's directions in equal sectors, one direction drawn uniformly in each. Every
+    /// and each disk's directions in equal sectors from a random phase, one direction drawn
+    /// uniformly in each: each string's kick is uniform, as with `Random`. Every
     /// disk gets its share, and its kicks cannot crowd one side while another goes untried: the
     /// largest empty arc among `m` iid directions is `H_m / m` of the circle on average (`H_m`
-    /// the harmonic number: 0.34 for m = 8), among stratified ones at most `2 / m` (0.25).
+    /// the harmonic number; `H_8 / 8 = 0.34`), among stratified ones at most `2 / m` (0.25).
     Stratified,
 }
 

@@ -3,8 +3,8 @@
 //!
 //! The only module that knows both rayon and the store. Minima are claimed in queue order (id
 //! order, which is breadth-first order) and committed in that order, while the strings of the
-//! next minimum may already run: a minimum's strings depend only on (job seed, minimum id, string
-//! index), and its saddles are processed against exactly the minima and saddles committed before
+//! next minimum may already run: a minimum's strings depend only on their slots (job seed, minimum
+//! id, string index, and the job's strings per minimum), and its saddles are processed against exactly the minima and saddles committed before
 //! it, so the network is the same whatever the number of workers and however often the run was
 //! interrupted.
 
