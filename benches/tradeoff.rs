@@ -107,17 +107,9 @@ fn run_method(
     let id = Identity::default();
     for (m, start) in minima.iter().enumerate() {
         let t0 = Instant::now();
-        let attempts: Vec<StringAttempt> = (0..strings)
+        let attempts: Vec<StringAttempt> = StringSlot::all(run_seed, m as u64, strings)
             .into_par_iter()
-            .map(|k| {
-                let slot = StringSlot {
-                    run: run_seed,
-                    minimum: m as u64,
-                    string: k,
-                    strings,
-                };
-                run_string(disks, start, p, slot)
-            })
+            .map(|slot| run_string(disks, start, p, slot))
             .collect();
         let mut unique: Vec<usize> = Vec::new();
         let mut reached: Vec<usize> = Vec::new();

@@ -81,17 +81,9 @@ fn main() {
     let (mut evals, mut hessians, mut verified) = (0u64, 0u64, 0usize);
     let mut found: Saddles = Vec::new();
     for (m, start) in minima.iter().enumerate() {
-        let attempts: Vec<StringAttempt> = (0..strings)
+        let attempts: Vec<StringAttempt> = StringSlot::all(run_seed, ids[m], strings)
             .into_par_iter()
-            .map(|k| {
-                let slot = StringSlot {
-                    run: run_seed,
-                    minimum: ids[m],
-                    string: k,
-                    strings,
-                };
-                run_string(&disks, start, &p, slot)
-            })
+            .map(|slot| run_string(&disks, start, &p, slot))
             .collect();
         let mut mine: Vec<(Vec<f64>, Vec<bool>)> = Vec::new();
         for a in &attempts {

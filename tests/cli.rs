@@ -1213,13 +1213,8 @@ fn regression_truncation_at_roundoff_level() {
     let p = SearchParams::paper();
     let e0 = oracle::energy(&start.coords);
     let mut bad = Vec::new();
-    for k in 0..8 {
-        let slot = StringSlot {
-            run: 1,
-            minimum: 0,
-            string: k,
-            strings: 8,
-        };
+    for slot in StringSlot::all(1, 0, 8) {
+        let k = slot.string;
         let a = run_string(&disks, &start, &p, slot);
         if a.outcome != Outcome::TruncatedToNothing {
             continue;

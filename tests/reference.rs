@@ -488,17 +488,9 @@ fn refind(
         })
         .collect();
     let t0 = Instant::now();
-    let attempts: Vec<StringAttempt> = (0..strings)
+    let attempts: Vec<StringAttempt> = StringSlot::all(seed, 0, strings)
         .into_par_iter()
-        .map(|k| {
-            let slot = StringSlot {
-                run: seed,
-                minimum: 0,
-                string: k,
-                strings,
-            };
-            run_string(&disks, &start, &p, slot)
-        })
+        .map(|slot| run_string(&disks, &start, &p, slot))
         .collect();
     let climb_seconds = t0.elapsed().as_secs_f64();
     let mut first: Vec<Option<usize>> = vec![None; refs.len()];
@@ -687,15 +679,9 @@ fn uphill_steps_rescue_hand_off_refinements() {
     assert_eq!(with.refine.uphill_steps, 2);
     let mut without = with;
     without.refine.uphill_steps = 0;
-    let pairs: Vec<(StringAttempt, StringAttempt)> = (0..32u64)
+    let pairs: Vec<(StringAttempt, StringAttempt)> = StringSlot::all(1, 0, 32)
         .into_par_iter()
-        .map(|k| {
-            let slot = StringSlot {
-                run: 1,
-                minimum: 0,
-                string: k,
-                strings: 32,
-            };
+        .map(|slot| {
             (
                 run_string(&disks, &start, &without, slot),
                 run_string(&disks, &start, &with, slot),

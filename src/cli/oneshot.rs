@@ -242,17 +242,9 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
         .context("cannot start the thread pool")?;
     let t0 = Instant::now();
     let attempts: Vec<StringAttempt> = pool.install(|| {
-        (0..args.strings)
+        explore::StringSlot::all(args.seed, 0, args.strings)
             .into_par_iter()
-            .map(|k| {
-                let slot = explore::StringSlot {
-                    run: args.seed,
-                    minimum: 0,
-                    string: k,
-                    strings: args.strings,
-                };
-                explore::run_string(disks, &start, &p, slot)
-            })
+            .map(|slot| explore::run_string(disks, &start, &p, slot))
             .collect()
     });
     // Unique saddles, in string order, by the identity rule (with the saddles' own rattlers).

@@ -52,6 +52,19 @@ pub struct StringSlot {
 }
 
 impl StringSlot {
+    /// The slots of all `strings` strings of `minimum` in a run with seed `run`, in string
+    /// order: the count they share is the count they are.
+    pub fn all(run: u64, minimum: u64, strings: u64) -> Vec<StringSlot> {
+        (0..strings)
+            .map(|string| StringSlot {
+                run,
+                minimum,
+                string,
+                strings,
+            })
+            .collect()
+    }
+
     /// The seed of the string's own generator: [`string_seed`] of (run, minimum, string).
     pub fn seed(&self) -> u64 {
         string_seed(self.run, self.minimum, self.string)
@@ -884,14 +897,9 @@ mod tests {
         run: u64,
         strings: u64,
     ) -> Vec<(usize, f64)> {
-        (0..strings)
-            .map(|string| {
-                let slot = StringSlot {
-                    run,
-                    minimum: 9,
-                    string,
-                    strings,
-                };
+        StringSlot::all(run, 9, strings)
+            .into_iter()
+            .map(|slot| {
                 let (disk, theta, end) = kick(disks, start, p, slot);
                 // The end of the initial string is the minimum with that disk moved by the kick.
                 for (i, (&e, &s)) in end.iter().zip(&start.coords).enumerate() {
@@ -900,7 +908,7 @@ mod tests {
                         (true, 0) => s + p.kick * theta.cos(),
                         (true, _) => s + p.kick * theta.sin(),
                     };
-                    assert_eq!(e, want, "coordinate {i} of string {string}'s kick");
+                    assert_eq!(e, want, "coordinate {i} of {slot:?}'s kick");
                 }
                 (disk, theta)
             })

@@ -208,8 +208,9 @@ impl SearchParams {
         }
     }
 
-    /// The fast method: stratified kicks of non-rattlers; 16 images; an adaptive climbing step (at most 1.6 / lambda_max of the
-    /// start's Hessian and 1.0, and no disk moving more than 1e-3 in one step); a cap of 2e4
+    /// The fast method: stratified kicks of non-rattlers; 16 images; an adaptive climbing step (at
+    /// most 1.6 / lambda_max of the start's Hessian and 1.0, and no disk moving more than 1e-3 in
+    /// one step); a cap of 2e4
     /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted), which may take 2
     /// steps that raise |g|; single descents with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128

@@ -4,8 +4,8 @@
 //! The only module that knows both rayon and the store. Minima are claimed in queue order (id
 //! order, which is breadth-first order) and committed in that order, while the strings of the
 //! next minimum may already run: a minimum's strings depend only on their slots (job seed, minimum
-//! id, string index, and the job's strings per minimum), and its saddles are processed against exactly the minima and saddles committed before
-//! it, so the network is the same whatever the number of workers and however often the run was
+//! id, string index, and the job's strings per minimum), and its saddles are processed against
+//! exactly the minima and saddles committed before it, so the network is the same whatever the number of workers and however often the run was
 //! interrupted.
 
 use crate::explore::{self, MinimumState, Outcome, StringAttempt};
@@ -216,19 +216,13 @@ fn explore_loop(
             last_claimed = id;
             let start = Arc::new(explore::characterise(disks, &coords));
             let (tx, rx) = mpsc::channel();
-            for k in 0..strings {
+            for slot in explore::StringSlot::all(job.seed, id as u64, strings) {
                 let (tx, start, disks) = (tx.clone(), Arc::clone(&start), disks.clone());
-                let slot = explore::StringSlot {
-                    run: job.seed,
-                    minimum: id as u64,
-                    string: k,
-                    strings,
-                };
                 pool.spawn(move || {
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                         explore::run_string(&disks, &start, &params, slot)
                     }))
-                    .map_err(|p| (k, panic_message(p)));
+                    .map_err(|p| (slot.string, panic_message(p)));
                     let _ = tx.send(result);
                 });
             }
