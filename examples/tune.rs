@@ -13,10 +13,11 @@
 //! minimum (and the store's parameters: `HYDRA_TUNE='{"kicks": "random"}'` for a store made
 //! before stratified kicks) these are the store's own strings (the same force evaluations as its
 //! `string_attempts`), a sample of the job's real minima to tune on. `HYDRA_TUNE_LIST=1` prints
-//! every string's outcome, iterations and saddle energy (to compare two parameter sets string by
-//! string); `HYDRA_TUNE_TRACE=m:k` follows string k of the m-th minimum every 20 iterations
-//! (energy, max force, the lowest eigenvalues, the overlap of the lowest mode with the tangent,
-//! and what a P-RFO refinement from there reaches).
+//! every string's outcome, iterations, kick (disk, whether a rattler, direction) and saddle
+//! energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k` follows
+//! string k of the m-th minimum every 20 iterations (energy, max force, the lowest eigenvalues,
+//! the overlap of the lowest mode with the tangent, and what a P-RFO refinement from there
+//! reaches).
 
 #[path = "../benches/common/mod.rs"]
 #[allow(dead_code)] // (uses the minima, not the reference descent)
@@ -48,7 +49,7 @@ fn main() {
         Ok("paper") => Method::Paper,
         _ => Method::Fast,
     };
-    let p = common::params_with(method, "HYDRA_TUNE");
+    let p = common::params_with(method, disks.n(), "HYDRA_TUNE");
     let n_minima = env("HYDRA_TUNE_MINIMA", 3);
     let strings = env("HYDRA_TUNE_STRINGS", 32) as u64;
     let run_seed = env("HYDRA_TUNE_SEED", 1) as u64;
@@ -88,11 +89,15 @@ fn main() {
         let mut mine: Vec<(Vec<f64>, Vec<bool>)> = Vec::new();
         for a in &attempts {
             if std::env::var("HYDRA_TUNE_LIST").is_ok() {
+                let rattler = start.jamming.rattlers[a.kick_disk];
                 println!(
-                    "string {m}:{} {} {} iterations, saddle energy {}",
+                    "string {m}:{} {} {} iterations, kick disk {}{} at {:.3}, saddle energy {}",
                     a.string,
                     a.outcome.as_str(),
                     a.iterations,
+                    a.kick_disk,
+                    if rattler { " (rattler)" } else { "" },
+                    a.kick_theta,
                     a.saddle
                         .as_ref()
                         .map_or("-".to_string(), |s| format!("{:.12e}", s.energy))

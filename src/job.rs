@@ -159,13 +159,19 @@ fn positive(path: &str, name: &str, v: f64) -> Result<(), JobError> {
     }
 }
 
-/// The parameters of `method` with a job file's `params` object laid over them: keys that the
+/// The parameters of `method` for a system of `disks` disks ([`SearchParams::for_system`]) with
+/// a job file's `params` object laid over them: keys that the
 /// parameters do not have are refused, objects are merged key by key, anything else replaces
 /// the default, but for `params.method`, which must stay `method`; `path` names the source in
 /// messages. The job file's rule, also for the benchmarks and examples that take parameters from
 /// the environment.
-pub fn method_params(method: Method, over: Option<&Value>, path: &str) -> Result<SearchParams, JobError> {
-    let mut params = serde_json::to_value(SearchParams::for_method(method)).expect("params encode");
+pub fn method_params(
+    method: Method,
+    disks: usize,
+    over: Option<&Value>,
+    path: &str,
+) -> Result<SearchParams, JobError> {
+    let mut params = serde_json::to_value(SearchParams::for_system(method, disks)).expect("params encode");
     if let Some(over) = over {
         overlay(&mut params, over, "params", path)?;
     }
@@ -215,17 +221,20 @@ impl Job {
                 e.into_inner().to_string(),
             )
         })?;
-        let params = method_params(file.method, file.params.as_ref(), path)?;
+        let system = file.system.unwrap_or(SystemSpec {
+            disks: Some(19),
+            radii: None,
+            box_size: None,
+        });
+        // (A system that names both or neither is refused by `validate` below.)
+        let n = system.disks.or(system.radii.as_ref().map(Vec::len)).unwrap_or(19);
+        let params = method_params(file.method, n, file.params.as_ref(), path)?;
         let job = Job {
             name: file.name,
             description: file.description,
             seed: file.seed,
             sampling: file.sampling,
-            system: file.system.unwrap_or(SystemSpec {
-                disks: Some(19),
-                radii: None,
-                box_size: None,
-            }),
+            system,
             start: file.start,
             explored_minima: file.explored_minima,
             random_minima: file.random_minima,

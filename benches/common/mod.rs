@@ -55,14 +55,14 @@ pub fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign:
     characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
 }
 
-/// The parameters of `method` with the JSON object in the environment variable `var` (if set)
-/// laid over them by the job file's rule ([`hydra_batch::job::method_params`]):
+/// The parameters of `method` for `disks` disks with the JSON object in the environment variable
+/// `var` (if set) laid over them by the job file's rule ([`hydra_batch::job::method_params`]):
 /// `{"descent": {"polish": false}}` changes that field alone.
-pub fn params_with(method: Method, var: &str) -> SearchParams {
+pub fn params_with(method: Method, disks: usize, var: &str) -> SearchParams {
     let over = std::env::var(var)
         .ok()
         .map(|text| serde_json::from_str(&text).unwrap_or_else(|e| panic!("{var} is not JSON: {e}")));
-    hydra_batch::job::method_params(method, over.as_ref(), var).unwrap_or_else(|e| panic!("{e}"))
+    hydra_batch::job::method_params(method, disks, over.as_ref(), var).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// A store's coordinates column (JSON) as a rusqlite value.

@@ -63,7 +63,8 @@ pub struct SaddlesArgs {
     /// random for paper, stratified for fast).
     #[arg(long, value_enum)]
     pub kicks: Option<Kicks>,
-    /// Iteration cap of a climbing string (default 5e5 for paper, 2e4 for fast).
+    /// Iteration cap of a climbing string (default 5e5 for paper; for fast 5000 at 19 disks,
+    /// growing as the square root of the disks up to 2e4).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub max_iter: Option<u64>,
     /// Threads (default: all cores).
@@ -194,7 +195,7 @@ const START_MAX_FORCE: f64 = 1e-5;
 
 pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
     let c = load(&args.from)?;
-    let mut p = SearchParams::for_method(args.method);
+    let mut p = SearchParams::for_system(args.method, c.disks.n());
     if let Some(nu) = args.nu {
         if !(nu.is_finite() && nu > 1.0) {
             return Err(CliError::Usage(format!(

@@ -210,7 +210,7 @@ impl SearchParams {
 
     /// The fast method: stratified kicks of non-rattlers; 16 images; an adaptive climbing step (at
     /// most 1.6 / lambda_max of the start's Hessian and 1.0, and no disk moving more than 1e-3 in
-    /// one step); a cap of 2e4
+    /// one step); a cap of 5000
     /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted), which may take 2
     /// steps that raise |g|; single descents with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128
@@ -218,7 +218,11 @@ impl SearchParams {
     /// costs 4 times fewer evaluations per verified saddle than a fixed dt 0.2, reaches more
     /// saddles (fewer climbs through a wall) and re-finds as many of paper mode's; 12 and 8
     /// images are cheaper but re-find fewer, and 8 find saddles whose near side does not lead
-    /// back to the start; a larger `nu` sends more strings through the walls.
+    /// back to the start; a larger `nu` sends more strings through the walls. The cap (2e4
+    /// before session 14): the strings past 5000 iterations are mostly climbing images that cycle
+    /// (truncated, climbing again) near contacts that open and close; on the paper job's 150
+    /// minima they took 19% of the strings' force evaluations and found 1.4% of the unique
+    /// saddles, each at 13 times the average cost.
     pub fn fast() -> Self {
         let paper = Self::paper();
         Self {
@@ -226,7 +230,7 @@ impl SearchParams {
             climb: ClimbParams {
                 images: 16,
                 dt: 1.0,
-                max_iter: 20_000,
+                max_iter: 5_000,
                 truncation_tol: 1e-13,
                 max_move: Some(1e-3),
                 stability: Some(1.6),
@@ -262,17 +266,59 @@ impl SearchParams {
         }
     }
 
+    /// The method's parameters for the paper's 19 disks.
     pub fn for_method(method: Method) -> Self {
         match method {
             Method::Paper => Self::paper(),
             Method::Fast => Self::fast(),
         }
     }
+
+    /// The method's parameters for a system of `disks` disks: fast mode's iteration cap is
+    /// [`fast_climb_cap`]`(disks)`; the rest does not depend on the size.
+    pub fn for_system(method: Method, disks: usize) -> Self {
+        let mut p = Self::for_method(method);
+        if method == Method::Fast {
+            p.climb.max_iter = fast_climb_cap(disks);
+        }
+        p
+    }
+}
+
+/// Fast mode's iteration cap of a climbing string for `disks` disks: `5000 sqrt(disks / 19)`
+/// rounded up to a thousand, at least 5000 and at most 2e4 (the cap of every size before
+/// session 14). The iterations that verified strings take grow about as `sqrt(N)` (medians 767,
+/// 1108 and 2691 at N = 19, 64 and 256, the 90th percentiles 3629, 3209 and 10,060), and at 256
+/// disks a quarter of them take more than 5000: 5000 (19 disks), 10,000 (64), 19,000 (256).
+pub fn fast_climb_cap(disks: usize) -> u64 {
+    let thousands = (5.0 * (disks as f64 / 19.0).sqrt()).ceil() as u64;
+    (1000 * thousands).clamp(5_000, 20_000)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fast_cap_grows_with_the_system_and_paper_mode_keeps_its_own() {
+        assert_eq!(SearchParams::fast().climb.max_iter, 5_000);
+        let caps: Vec<u64> = [2, 19, 20, 64, 256, 1024, 100_000]
+            .iter()
+            .map(|&n| SearchParams::for_system(Method::Fast, n).climb.max_iter)
+            .collect();
+        assert_eq!(caps, [5_000, 5_000, 6_000, 10_000, 19_000, 20_000, 20_000]);
+        for n in [19, 256] {
+            assert_eq!(SearchParams::for_system(Method::Paper, n), SearchParams::paper());
+            let fast = SearchParams::for_system(Method::Fast, n);
+            assert_eq!(
+                SearchParams {
+                    climb: SearchParams::fast().climb,
+                    ..fast
+                },
+                SearchParams::fast()
+            );
+        }
+    }
 
     #[test]
     fn parameters_stored_before_the_stiff_switch_and_stratified_kicks_read_as_without_them() {
