@@ -10,7 +10,8 @@
 //!   which fast mode uses in every P-RFO step, every Newton polish and in the jamming analysis,
 //!   and plus the count of its negative modes (`linalg::count_below`), which every hand-off test
 //!   asks first,
-//! - climbing strings (`run_string`, `SearchParams::fast()`) from that minimum, in parallel with
+//! - climbing strings (`run_string`, `SearchParams::for_system(Method::Fast, N)`) from that
+//!   minimum, in parallel with
 //!   rayon, and the descents (`connect`) of each unique verified saddle as soon as it is found:
 //!   force evaluations and CPU seconds per verified saddle (`Outcome::Saddle`) and per explored
 //!   minimum of 128 strings (measured when 128 strings ran, else extrapolated and labelled so).

@@ -11,7 +11,8 @@
 //! run seed of the strings; `HYDRA_TUNE_STORE=path.db` takes the first minima that the run in
 //! that store explored instead, their ids seeding the strings: with the job's seed and strings per
 //! minimum (and the store's parameters: `HYDRA_TUNE='{"kicks": "random"}'` for a store made
-//! before stratified kicks) these are the store's own strings (the same force evaluations as its
+//! before stratified kicks, `{"climb": {"max_iter": 20000}}` for one made before session 14's
+//! cap) these are the store's own strings (the same force evaluations as its
 //! `string_attempts`), a sample of the job's real minima to tune on. `HYDRA_TUNE_LIST=1` prints
 //! every string's outcome, iterations, kick (disk, whether a rattler, direction) and saddle
 //! energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k` follows

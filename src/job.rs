@@ -437,3 +437,42 @@ impl Job {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The climbing cap of a minimal fast-mode job with `extra` fields.
+    fn cap(extra: &str) -> Result<u64, JobError> {
+        let text = format!(
+            r#"{{"name": "t", "seed": 1, "start": {{"random_seed": 1}}, "explored_minima": 1,
+                "strings_per_minimum": 1, "method": "fast"{extra}}}"#
+        );
+        Job::parse(&text, "t.json").map(|job| job.params.climb.max_iter)
+    }
+
+    #[test]
+    fn a_jobs_climbing_cap_follows_its_system_unless_the_job_sets_it() {
+        let radii = format!("[{}]", vec!["0.02"; 64].join(", "));
+        assert_eq!(cap("").unwrap(), 5_000);
+        assert_eq!(cap(r#", "system": {"disks": 19}"#).unwrap(), 5_000);
+        assert_eq!(cap(r#", "system": {"disks": 64}"#).unwrap(), 10_000);
+        assert_eq!(
+            cap(&format!(r#", "system": {{"radii": {radii}}}"#)).unwrap(),
+            10_000
+        );
+        assert_eq!(cap(r#", "system": {"disks": 256}"#).unwrap(), 19_000);
+        let set = r#", "system": {"disks": 64}, "params": {"climb": {"max_iter": 777}}"#;
+        assert_eq!(cap(set).unwrap(), 777);
+        let both = format!(r#", "system": {{"disks": 64, "radii": {radii}}}"#);
+        assert!(cap(&both).is_err());
+    }
+
+    #[test]
+    fn paper_mode_keeps_its_cap_at_any_size() {
+        let text = r#"{"name": "t", "seed": 1, "start": {"random_seed": 1}, "explored_minima": 1,
+            "strings_per_minimum": 1, "method": "paper", "system": {"disks": 64}}"#;
+        let job = Job::parse(text, "t.json").expect("a valid job");
+        assert_eq!(job.params.climb.max_iter, 500_000);
+    }
+}

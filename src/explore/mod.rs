@@ -8,7 +8,9 @@
 
 mod params;
 
-pub use params::{DescentParams, HandOff, Kicks, Method, MinimizeParams, SearchParams, StiffFlow};
+pub use params::{
+    fast_climb_cap, DescentParams, HandOff, Kicks, Method, MinimizeParams, SearchParams, StiffFlow,
+};
 
 use crate::model::{max_abs, HertzDisks, Landscape, PairList};
 use crate::numerics::flow;

@@ -221,8 +221,8 @@ impl SearchParams {
     /// back to the start; a larger `nu` sends more strings through the walls. The cap (2e4
     /// before session 14): the strings past 5000 iterations are mostly climbing images that cycle
     /// (truncated, climbing again) near contacts that open and close; on the paper job's 150
-    /// minima they took 19% of the strings' force evaluations and found 1.4% of the unique
-    /// saddles, each at 13 times the average cost.
+    /// minima they took 19% of the strings' force evaluations and found 1.7% of the unique
+    /// saddles, each at 12 times the average cost.
     pub fn fast() -> Self {
         let paper = Self::paper();
         Self {
@@ -287,9 +287,10 @@ impl SearchParams {
 
 /// Fast mode's iteration cap of a climbing string for `disks` disks: `5000 sqrt(disks / 19)`
 /// rounded up to a thousand, at least 5000 and at most 2e4 (the cap of every size before
-/// session 14). The iterations that verified strings take grow about as `sqrt(N)` (medians 767,
-/// 1108 and 2691 at N = 19, 64 and 256, the 90th percentiles 3629, 3209 and 10,060), and at 256
-/// disks a quarter of them take more than 5000: 5000 (19 disks), 10,000 (64), 19,000 (256).
+/// session 14). The median iterations of verified strings grow about as `sqrt(N)` (767, 1108 and
+/// 2691 at N = 19, 64 and 256: `examples/tune.rs` on the tradeoff benchmark's 10 minima, and the
+/// scaling benchmark's strings with the cap of 2e4), and at 256 disks a quarter of them take more
+/// than 5000: 5000 (19 disks), 10,000 (64), 19,000 (256).
 pub fn fast_climb_cap(disks: usize) -> u64 {
     let thousands = (5.0 * (disks as f64 / 19.0).sqrt()).ceil() as u64;
     (1000 * thousands).clamp(5_000, 20_000)
@@ -307,12 +308,16 @@ mod tests {
             .map(|&n| SearchParams::for_system(Method::Fast, n).climb.max_iter)
             .collect();
         assert_eq!(caps, [5_000, 5_000, 6_000, 10_000, 19_000, 20_000, 20_000]);
+        // Nothing but the cap depends on the size.
         for n in [19, 256] {
             assert_eq!(SearchParams::for_system(Method::Paper, n), SearchParams::paper());
             let fast = SearchParams::for_system(Method::Fast, n);
             assert_eq!(
                 SearchParams {
-                    climb: SearchParams::fast().climb,
+                    climb: ClimbParams {
+                        max_iter: 5_000,
+                        ..fast.climb
+                    },
                     ..fast
                 },
                 SearchParams::fast()
