@@ -192,6 +192,68 @@ pub fn method_params(
     Ok(params)
 }
 
+/// JSON text to a value, as `serde_json::from_str` reads it but refusing an object that repeats
+/// a key: serde_json keeps the last one silently, so a job file with `"method": "fast"` and,
+/// further down, `"method": "paper"` would run paper mode.
+fn strict_json(text: &str) -> Result<Value, serde_json::Error> {
+    use serde::de::{DeserializeSeed, Deserializer, Error, MapAccess, SeqAccess, Visitor};
+
+    struct Strict;
+    impl<'de> DeserializeSeed<'de> for Strict {
+        type Value = Value;
+        fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+            d.deserialize_any(Strict)
+        }
+    }
+    impl<'de> Visitor<'de> for Strict {
+        type Value = Value;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a JSON value")
+        }
+        fn visit_bool<E: Error>(self, v: bool) -> Result<Value, E> {
+            Ok(Value::Bool(v))
+        }
+        fn visit_i64<E: Error>(self, v: i64) -> Result<Value, E> {
+            Ok(Value::from(v))
+        }
+        fn visit_u64<E: Error>(self, v: u64) -> Result<Value, E> {
+            Ok(Value::from(v))
+        }
+        fn visit_f64<E: Error>(self, v: f64) -> Result<Value, E> {
+            Ok(Value::from(v))
+        }
+        fn visit_str<E: Error>(self, v: &str) -> Result<Value, E> {
+            Ok(Value::from(v))
+        }
+        fn visit_unit<E: Error>(self) -> Result<Value, E> {
+            Ok(Value::Null)
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+            let mut items = Vec::new();
+            while let Some(item) = seq.next_element_seed(Strict)? {
+                items.push(item);
+            }
+            Ok(Value::Array(items))
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+            let mut object = serde_json::Map::new();
+            while let Some(key) = map.next_key::<String>()? {
+                if object.contains_key(&key) {
+                    return Err(A::Error::custom(format!("the key `{key}` appears twice")));
+                }
+                let value = map.next_value_seed(Strict)?;
+                object.insert(key, value);
+            }
+            Ok(Value::Object(object))
+        }
+    }
+
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value = Strict.deserialize(&mut de)?;
+    de.end()?;
+    Ok(value)
+}
+
 impl Job {
     /// Read and validate a job file.
     pub fn load(path: &str) -> Result<(Job, String), JobError> {
@@ -205,7 +267,7 @@ impl Job {
 
     /// Validate job text; `path` names it in messages.
     pub fn parse(text: &str, path: &str) -> Result<Job, JobError> {
-        let value: Value = serde_json::from_str(text).map_err(|e| JobError::Json {
+        let value = strict_json(text).map_err(|e| JobError::Json {
             path: path.to_string(),
             message: e.to_string(),
         })?;
@@ -466,6 +528,23 @@ mod tests {
         assert_eq!(cap(set).unwrap(), 777);
         let both = format!(r#", "system": {{"disks": 64, "radii": {radii}}}"#);
         assert!(cap(&both).is_err());
+    }
+
+    #[test]
+    fn strict_json_reads_what_serde_json_reads_and_refuses_repeated_keys() {
+        let text = r#"{"a": [1, -2, 3.5, 1e300, "x", null, true, {"b": {}}], "c": 18446744073709551615}"#;
+        let plain: Value = serde_json::from_str(text).unwrap();
+        assert_eq!(strict_json(text).unwrap(), plain);
+        for bad in [
+            r#"{"a": 1, "a": 2}"#,
+            r#"{"a": {"b": 1, "c": 2, "b": 1}}"#,
+            r#"[{"d": 1, "d": 1}]"#,
+        ] {
+            let e = strict_json(bad).expect_err(bad).to_string();
+            assert!(e.contains("appears twice") && e.contains("line 1"), "{bad}: {e}");
+        }
+        assert!(strict_json(r#"{"a": 1} x"#).is_err(), "trailing characters");
+        assert!(strict_json("").is_err());
     }
 
     #[test]

@@ -1803,6 +1803,23 @@ fn refuses_bad_job_files() {
             vec!["a job file is a JSON object"],
         ),
         ("empty file", String::new(), vec!["not valid JSON"]),
+        (
+            "a repeated key",
+            {
+                let text = serde_json::to_string(&tiny_value()).unwrap();
+                text.replacen('{', r#"{"method": "paper", "#, 1)
+            },
+            vec!["not valid JSON", "the key `method` appears twice"],
+        ),
+        (
+            "a repeated nested key",
+            with(&|v| v["params"] = json!({"climb": {"nu": 3.0}})).replacen(
+                r#""nu":3.0"#,
+                r#""nu":3.0,"nu":2.0"#,
+                1,
+            ),
+            vec!["not valid JSON", "the key `nu` appears twice"],
+        ),
     ];
     let dir = tempfile::tempdir().unwrap();
     for (k, (what, text, needles)) in cases.iter().enumerate() {
