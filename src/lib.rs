@@ -28,20 +28,5 @@ pub mod store;
 
 /// Data the unit tests share with the integration tests (`tests/data`).
 #[cfg(test)]
-pub(crate) mod testdata {
-    /// The reference's start minimum (`tests/data/start-minimum.json`), 19 disks.
-    pub fn start_minimum() -> Vec<f64> {
-        let text = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/start-minimum.json"
-        ))
-        .expect("tests/data/start-minimum.json");
-        let json: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
-        json["coords"]
-            .as_array()
-            .expect("coords")
-            .iter()
-            .map(|c| c.as_f64().expect("number"))
-            .collect()
-    }
-}
+#[path = "../tests/common/data.rs"]
+pub(crate) mod testdata;

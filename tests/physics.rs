@@ -11,6 +11,7 @@
 
 mod common;
 
+use common::data::start_minimum;
 use common::independent as ind;
 use hydra_batch::model::{max_abs, HertzDisks, Landscape, MullerBrown, Wall};
 use hydra_batch::numerics::jamming::{analyse, rattlers, Label};
@@ -55,21 +56,6 @@ fn to_rows(h: &DMatrix<f64>) -> Vec<Vec<f64>> {
 fn system(d: &HertzDisks) -> (Vec<f64>, f64, f64) {
     let (lx, ly) = d.box_size();
     (d.radii().to_vec(), lx, ly)
-}
-
-fn start_minimum() -> Vec<f64> {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/start-minimum.json"
-    ))
-    .expect("tests/data/start-minimum.json");
-    let v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
-    v["coords"]
-        .as_array()
-        .expect("coords array")
-        .iter()
-        .map(|c| c.as_f64().expect("number"))
-        .collect()
 }
 
 /// Central finite differences of the energy against `grad`, with the step actually taken

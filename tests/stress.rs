@@ -25,6 +25,10 @@
 // Numerical checks index coordinates by disk.
 #![allow(clippy::needless_range_loop)]
 
+#[path = "common/data.rs"]
+mod data;
+
+use data::start_minimum;
 use hydra_batch::explore::{
     characterise, connect, find_minimum, run_string, Kicks, Method, MinimizeParams, MinimumState, Outcome,
     SearchParams, StringAttempt, StringSlot,
@@ -762,17 +766,6 @@ fn regression_file_size_limit_kills_instead_of_failing() {
 // =============================================================================================
 // 2. Numerical stress through the library
 // =============================================================================================
-
-fn start_minimum() -> Vec<f64> {
-    let text = std::fs::read_to_string(data("start-minimum.json")).unwrap();
-    let v: Value = serde_json::from_str(&text).unwrap();
-    v["coords"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c.as_f64().unwrap())
-        .collect()
-}
 
 fn finite(v: &[f64]) -> bool {
     v.iter().all(|a| a.is_finite())

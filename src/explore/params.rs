@@ -230,7 +230,7 @@ impl SearchParams {
             climb: ClimbParams {
                 images: 16,
                 dt: 1.0,
-                max_iter: 5_000,
+                max_iter: fast_climb_cap(19),
                 truncation_tol: 1e-13,
                 max_move: Some(1e-3),
                 stability: Some(1.6),
