@@ -6,7 +6,8 @@
 //! on the environment.
 
 use crate::explore::{Method, SearchParams};
-use crate::model::{HertzDisks, Landscape};
+use crate::model::{HertzDisks, Landscape, MAX_DISKS};
+use crate::numerics::string::images_refused;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -314,10 +315,10 @@ impl Job {
             (Some(_), Some(_)) => Err("give either `disks` or `radii`, not both".into()),
             (Some(19), None) if self.system.box_size.is_none() => Ok(HertzDisks::paper()),
             (Some(n), None) if self.system.box_size.is_none() => {
-                if *n >= 2 {
+                if (2..=MAX_DISKS).contains(n) {
                     Ok(HertzDisks::paper_like(*n))
                 } else {
-                    Err(format!("at least 2 disks, got {n}"))
+                    Err(format!("between 2 and {MAX_DISKS} disks, got {n}"))
                 }
             }
             (Some(_), None) => Err("`box` goes with explicit `radii`".into()),
@@ -392,12 +393,13 @@ impl Job {
             ));
         }
         let p = &self.params;
-        if p.climb.images < 3 {
-            return Err(field(
-                path,
-                "params.climb.images",
-                format!("must be at least 3, got {}", p.climb.images),
-            ));
+        for (name, images) in [
+            ("params.climb.images", p.climb.images),
+            ("params.descent.images", p.descent.images),
+        ] {
+            if let Some(why) = images_refused(images, disks.dim()) {
+                return Err(field(path, name, why));
+            }
         }
         if !(p.climb.nu.is_finite() && p.climb.nu > 1.0) {
             return Err(field(
@@ -482,9 +484,6 @@ impl Job {
                     "switches from the Dormand-Prince flow, so it needs params.descent.flow_tol",
                 ));
             }
-        }
-        if d.images < 3 {
-            return Err(field(path, "params.descent.images", "must be at least 3"));
         }
         if d.max_iter == 0 {
             return Err(field(path, "params.descent.max_iter", "must be at least 1"));

@@ -1019,6 +1019,12 @@ fn bad_input_table() {
             "--images must be at least 3",
         ),
         (
+            "--images beyond memory",
+            s(&["saddles", "--from", &min, "--images", "1000000000"]),
+            2,
+            "--images must be at most 220752 with 38 coordinates",
+        ),
+        (
             "--threads 0",
             s(&["saddles", "--from", &min, "--threads", "0"]),
             2,
@@ -1088,7 +1094,13 @@ fn bad_input_table() {
             "--disks 1",
             s(&["minimize", "--random", "--disks", "1"]),
             2,
-            "--disks must be at least 2",
+            "--disks must be between 2 and 4096, got 1",
+        ),
+        (
+            "--disks 5000",
+            s(&["minimize", "--random", "--disks", "5000"]),
+            2,
+            "--disks must be between 2 and 4096, got 5000",
         ),
         (
             "not a minimum",

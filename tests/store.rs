@@ -1763,6 +1763,30 @@ fn refuses_bad_job_files() {
             vec!["field `system.radii[1]`"],
         ),
         (
+            "too many disks",
+            with(&|v| v["system"] = json!({"disks": 20000})),
+            vec!["field `system`", "between 2 and 4096 disks, got 20000"],
+        ),
+        (
+            "too many radii",
+            with(&|v| v["system"] = json!({"radii": vec![0.001; 5000]})),
+            vec!["field `system`", "5000 disks is more than 4096"],
+        ),
+        (
+            "more climbing images than memory allows",
+            with(&|v| v["params"] = json!({"climb": {"images": 1_000_000_000u64}})),
+            vec![
+                "field `params.climb.images`",
+                "must be at most 220752 with 38 coordinates",
+                "got 1000000000",
+            ],
+        ),
+        (
+            "two descent images",
+            with(&|v| v["params"] = json!({"descent": {"images": 2}})),
+            vec!["field `params.descent.images`", "at least 3, got 2"],
+        ),
+        (
             "radii not a list",
             with(&|v| v["system"] = json!({"radii": 0.1})),
             vec!["field `system.radii`"],
@@ -1775,7 +1799,7 @@ fn refuses_bad_job_files() {
         (
             "one disk",
             with(&|v| v["system"] = json!({"disks": 1})),
-            vec!["field `system`", "at least 2 disks"],
+            vec!["field `system`", "between 2 and 4096 disks, got 1"],
         ),
         (
             "coords outside the box",

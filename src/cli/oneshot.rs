@@ -5,10 +5,11 @@ use crate::config::{self, Configuration};
 use crate::explore::{
     self, Connection, Kicks, Method, MinimizeParams, MinimumState, Outcome, SearchParams, StringAttempt,
 };
-use crate::model::{HertzDisks, Landscape};
+use crate::model::{HertzDisks, Landscape, MAX_DISKS};
 use crate::numerics::jamming::Jamming;
 use crate::numerics::linalg::eigenvalues;
 use crate::numerics::saddle::count_negative;
+use crate::numerics::string::images_refused;
 use anyhow::Context;
 use rayon::prelude::*;
 use serde_json::{json, Value};
@@ -127,8 +128,12 @@ pub fn minimize(args: MinimizeArgs) -> Result<(), CliError> {
     } else {
         let disks = match args.disks {
             None => HertzDisks::paper(),
-            Some(n) if n >= 2 => HertzDisks::paper_like(n),
-            Some(n) => return Err(CliError::Usage(format!("--disks must be at least 2, got {n}"))),
+            Some(n) if (2..=MAX_DISKS).contains(&n) => HertzDisks::paper_like(n),
+            Some(n) => {
+                return Err(CliError::Usage(format!(
+                    "--disks must be between 2 and {MAX_DISKS}, got {n}"
+                )))
+            }
         };
         let seed = args.seed.unwrap_or(1);
         let x0 = explore::random_configuration(&disks, seed);
@@ -205,10 +210,8 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
         p.climb.nu = nu;
     }
     if let Some(images) = args.images {
-        if images < 3 {
-            return Err(CliError::Usage(format!(
-                "--images must be at least 3, got {images}"
-            )));
+        if let Some(why) = images_refused(images, c.disks.dim()) {
+            return Err(CliError::Usage(format!("--images {why}")));
         }
         p.climb.images = images;
     }

@@ -18,6 +18,10 @@ pub const PAPER_SMALL_RADIUS: f64 = 0.0940;
 /// `f/r` has no limit.
 const COINCIDENT: f64 = 1e-150;
 
+/// The most disks a system may have. Hessians are dense `2N x 2N` matrices (8 `(2N)^2` bytes
+/// each: 537 MB at 4096 disks, 12.8 GB at 20,000), and 4096 disks is already hours per minimum.
+pub const MAX_DISKS: usize = 4096;
+
 /// Above this many disks the pair search uses a cell list (cost linear in N); below it the plain
 /// all-pairs loop is faster.
 const CELL_LIST_MIN_DISKS: usize = 96;
@@ -217,6 +221,8 @@ impl Kernel {
 pub enum SystemError {
     #[error("a system needs at least one disk")]
     NoDisks,
+    #[error("{0} disks is more than {MAX_DISKS}, the most a system may have (its dense Hessians)")]
+    TooMany(usize),
     #[error("radius {index} must be finite and positive, got {value}")]
     BadRadius { index: usize, value: f64 },
     #[error("box side {name} must be finite and positive, got {value}")]
@@ -237,6 +243,9 @@ impl HertzDisks {
     pub fn new(radii: Vec<f64>, lx: f64, ly: f64, kappa: f64) -> Result<Self, SystemError> {
         if radii.is_empty() {
             return Err(SystemError::NoDisks);
+        }
+        if radii.len() > MAX_DISKS {
+            return Err(SystemError::TooMany(radii.len()));
         }
         for (index, &value) in radii.iter().enumerate() {
             if !(value.is_finite() && value > 0.0) {

@@ -8,7 +8,8 @@ mod hertz;
 mod muller_brown;
 
 pub use hertz::{
-    Contacts, HertzDisks, Kernel, PairList, SystemError, Wall, PAPER_LARGE_RADIUS, PAPER_SMALL_RADIUS,
+    Contacts, HertzDisks, Kernel, PairList, SystemError, Wall, MAX_DISKS, PAPER_LARGE_RADIUS,
+    PAPER_SMALL_RADIUS,
 };
 pub use muller_brown::MullerBrown;
 

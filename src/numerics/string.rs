@@ -255,6 +255,26 @@ fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
 /// true.
 pub type HandOffTest<'a> = dyn FnMut(&[f64], &[f64], f64) -> bool + 'a;
 
+/// The most numbers (images x coordinates) one string may hold in each of its arrays: 2^23, 64 MiB
+/// of them, some 0.5 GiB for a string's working arrays. 220,000 images of the 19-disk system,
+/// 4096 of 1024 disks; the paper's strings have 30 (climbing) and 60 (descending).
+pub const MAX_STRING_NUMBERS: usize = 1 << 23;
+
+/// Why `images` images of `dim` coordinates make no string: fewer than 3, or more numbers than
+/// [`MAX_STRING_NUMBERS`].
+pub fn images_refused(images: usize, dim: usize) -> Option<String> {
+    if images < 3 {
+        Some(format!("must be at least 3, got {images}"))
+    } else if images.saturating_mul(dim) > MAX_STRING_NUMBERS {
+        Some(format!(
+            "must be at most {} with {dim} coordinates (a string holds {MAX_STRING_NUMBERS} numbers), got {images}",
+            MAX_STRING_NUMBERS / dim.max(1)
+        ))
+    } else {
+        None
+    }
+}
+
 /// Parameters of a climbing string.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
