@@ -977,6 +977,12 @@ fn bad_input_table() {
             "invalid value '0' for '--strings",
         ),
         (
+            "--strings 10^12",
+            s(&["saddles", "--from", &min, "--strings", "1000000000000"]),
+            2,
+            "invalid value '1000000000000' for '--strings",
+        ),
+        (
             "--strings -1",
             s(&["saddles", "--from", &min, "--strings", "-1"]),
             2,

@@ -45,8 +45,8 @@ pub struct SaddlesArgs {
     /// The minimum to climb from (`FILE` or `FILE#/json/pointer`), e.g. the output of `minimize`.
     #[arg(long, value_name = "FILE")]
     pub from: String,
-    /// Number of climbing strings.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Number of climbing strings (at most 1,000,000, as in a job file).
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub strings: u64,
     /// Seed; string k uses a seed derived from (seed, 0, k).
     #[arg(long, default_value_t = 1)]
