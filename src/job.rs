@@ -7,7 +7,7 @@
 
 use crate::explore::{Method, SearchParams};
 use crate::model::{HertzDisks, Landscape, MAX_DISKS};
-use crate::numerics::string::images_refused;
+use crate::numerics::string::{batch_refused, images_refused};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -401,6 +401,9 @@ impl Job {
                 return Err(field(path, name, why));
             }
         }
+        if let Some(why) = batch_refused(self.strings_per_minimum, p.climb.images, disks.dim()) {
+            return Err(field(path, "strings_per_minimum", why));
+        }
         if !(p.climb.nu.is_finite() && p.climb.nu > 1.0) {
             return Err(field(
                 path,
@@ -523,6 +526,7 @@ mod tests {
             10_000
         );
         assert_eq!(cap(r#", "system": {"disks": 256}"#).unwrap(), 19_000);
+        assert_eq!(cap(r#", "system": {"disks": 4096}"#).unwrap(), 20_000);
         let set = r#", "system": {"disks": 64}, "params": {"climb": {"max_iter": 777}}"#;
         assert_eq!(cap(set).unwrap(), 777);
         let both = format!(r#", "system": {{"disks": 64, "radii": {radii}}}"#);

@@ -1028,7 +1028,21 @@ fn bad_input_table() {
             "--images beyond memory",
             s(&["saddles", "--from", &min, "--images", "1000000000"]),
             2,
-            "--images must be at most 220752 with 38 coordinates",
+            "--images must be at most 220752 for 19 disks",
+        ),
+        (
+            "--strings x --images beyond memory",
+            s(&[
+                "saddles",
+                "--from",
+                &min,
+                "--strings",
+                "1000000",
+                "--images",
+                "1000",
+            ]),
+            2,
+            "--strings must be at most 7064 with 1000 images for 19 disks",
         ),
         (
             "--threads 0",

@@ -400,6 +400,10 @@ fn paper_system_and_paper_like_sizes() {
     assert_eq!(p.box_size(), (1.0, 1.0));
     assert_eq!(p.dim(), 38);
     assert_eq!(HertzDisks::paper_like(19), p);
+    assert_eq!(HertzDisks::paper_like(4096).n(), 4096);
+    let too_many = HertzDisks::new(vec![1e-3; 4097], 1.0, 1.0, 1.0).unwrap_err();
+    assert_eq!(too_many, hydra_batch::model::SystemError::TooMany(4097));
+    assert!(too_many.to_string().contains("at most 4096 disks"), "{too_many}");
     let phi = |d: &HertzDisks| {
         let (lx, ly) = d.box_size();
         d.radii()

@@ -1770,15 +1770,28 @@ fn refuses_bad_job_files() {
         (
             "too many radii",
             with(&|v| v["system"] = json!({"radii": vec![0.001; 5000]})),
-            vec!["field `system`", "5000 disks is more than 4096"],
+            vec!["field `system`", "at most 4096 disks", "got 5000"],
         ),
         (
             "more climbing images than memory allows",
             with(&|v| v["params"] = json!({"climb": {"images": 1_000_000_000u64}})),
             vec![
                 "field `params.climb.images`",
-                "must be at most 220752 with 38 coordinates",
+                "must be at most 220752 for 19 disks",
                 "got 1000000000",
+            ],
+        ),
+        (
+            "more descent images than memory allows",
+            with(&|v| v["params"] = json!({"descent": {"images": 300_000}})),
+            vec!["field `params.descent.images`", "at most 220752 for 19 disks"],
+        ),
+        (
+            "more strings of a minimum than memory allows",
+            with(&|v| v["strings_per_minimum"] = json!(1_000_000)),
+            vec![
+                "field `strings_per_minimum`",
+                "at most 441505 with 16 images for 19 disks",
             ],
         ),
         (

@@ -9,7 +9,7 @@ use crate::model::{HertzDisks, Landscape, MAX_DISKS};
 use crate::numerics::jamming::Jamming;
 use crate::numerics::linalg::eigenvalues;
 use crate::numerics::saddle::count_negative;
-use crate::numerics::string::images_refused;
+use crate::numerics::string::{batch_refused, images_refused};
 use anyhow::Context;
 use rayon::prelude::*;
 use serde_json::{json, Value};
@@ -215,6 +215,9 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
         }
         p.climb.images = images;
     }
+    if let Some(why) = batch_refused(args.strings, p.climb.images, c.disks.dim()) {
+        return Err(CliError::Usage(format!("--strings {why}")));
+    }
     if let Some(m) = args.max_iter {
         p.climb.max_iter = m;
     }
@@ -248,7 +251,13 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
     let attempts: Vec<StringAttempt> = pool.install(|| {
         explore::StringSlot::all(args.seed, 0, args.strings)
             .into_par_iter()
-            .map(|slot| explore::run_string(disks, &start, &p, slot))
+            .map(|slot| {
+                let mut a = explore::run_string(disks, &start, &p, slot);
+                if a.outcome != explore::Outcome::Saddle {
+                    a.images = None;
+                }
+                a
+            })
             .collect()
     });
     // Unique saddles, in string order, by the identity rule (with the saddles' own rattlers).

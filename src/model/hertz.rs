@@ -221,7 +221,7 @@ impl Kernel {
 pub enum SystemError {
     #[error("a system needs at least one disk")]
     NoDisks,
-    #[error("{0} disks is more than {MAX_DISKS}, the most a system may have (its dense Hessians)")]
+    #[error("at most {MAX_DISKS} disks (every Hessian is a dense 2N x 2N matrix), got {0}")]
     TooMany(usize),
     #[error("radius {index} must be finite and positive, got {value}")]
     BadRadius { index: usize, value: f64 },
@@ -292,6 +292,11 @@ impl HertzDisks {
 
     /// `n_large` disks of radius `r_large` then `n_small` of radius `r_small` in a square box of
     /// side `side`, kappa = 1. Used to scale the paper's system up at the same size ratio.
+    ///
+    /// # Panics
+    ///
+    /// If [`HertzDisks::new`] refuses the system: more than [`MAX_DISKS`] disks, or a radius or
+    /// side that is not finite and positive, or a disk wider than the box.
     pub fn bidisperse(n_large: usize, n_small: usize, r_large: f64, r_small: f64, side: f64) -> Self {
         let mut radii = vec![r_large; n_large];
         radii.extend(std::iter::repeat_n(r_small, n_small));
@@ -300,6 +305,7 @@ impl HertzDisks {
 
     /// The paper's size ratio and packing fraction (`sum pi R^2 / area` of the 19-disk system,
     /// about 0.74) for `n` disks, 8/19 of them large, in a square box scaled to keep that fraction.
+    /// Panics for `n` of 0 or above [`MAX_DISKS`] (see [`HertzDisks::bidisperse`]).
     pub fn paper_like(n: usize) -> Self {
         let n_large = ((n as f64) * 8.0 / 19.0).round() as usize;
         let n_small = n - n_large;

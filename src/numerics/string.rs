@@ -256,9 +256,14 @@ fn surely_not_negative(v: &[f64], q: &[f64]) -> bool {
 pub type HandOffTest<'a> = dyn FnMut(&[f64], &[f64], f64) -> bool + 'a;
 
 /// The most numbers (images x coordinates) one string may hold in each of its arrays: 2^23, 64 MiB
-/// of them, some 0.5 GiB for a string's working arrays. 220,000 images of the 19-disk system,
+/// of them, some 0.5 GiB for a string's working arrays. 220,752 images of the 19-disk system,
 /// 4096 of 1024 disks; the paper's strings have 30 (climbing) and 60 (descending).
 pub const MAX_STRING_NUMBERS: usize = 1 << 23;
+
+/// The most numbers (strings x images x coordinates) the paths of one minimum's strings may hold:
+/// 2^28, 2 GiB. A saddle's path is kept until the minimum's transaction (the paper's descent starts
+/// from it), so this bounds a batch whose strings all reach saddles.
+pub const MAX_BATCH_NUMBERS: usize = 1 << 28;
 
 /// Why `images` images of `dim` coordinates make no string: fewer than 3, or more numbers than
 /// [`MAX_STRING_NUMBERS`].
@@ -267,12 +272,26 @@ pub fn images_refused(images: usize, dim: usize) -> Option<String> {
         Some(format!("must be at least 3, got {images}"))
     } else if images.saturating_mul(dim) > MAX_STRING_NUMBERS {
         Some(format!(
-            "must be at most {} with {dim} coordinates (a string holds {MAX_STRING_NUMBERS} numbers), got {images}",
-            MAX_STRING_NUMBERS / dim.max(1)
+            "must be at most {} for {} disks (images x {dim} coordinates at most 2^23), got {images}",
+            MAX_STRING_NUMBERS / dim.max(1),
+            dim / 2
         ))
     } else {
         None
     }
+}
+
+/// Why `strings` strings of `images` images of `dim` coordinates are too many for one minimum:
+/// more numbers than [`MAX_BATCH_NUMBERS`].
+pub fn batch_refused(strings: u64, images: usize, dim: usize) -> Option<String> {
+    let per = images.saturating_mul(dim).max(1);
+    (usize::try_from(strings).map_or(true, |s| s.saturating_mul(per) > MAX_BATCH_NUMBERS)).then(|| {
+        format!(
+            "must be at most {} with {images} images for {} disks (strings x images x {dim} coordinates at most 2^28), got {strings}",
+            MAX_BATCH_NUMBERS / per,
+            dim / 2
+        )
+    })
 }
 
 /// Parameters of a climbing string.
@@ -591,6 +610,30 @@ mod tests {
     use super::*;
     use crate::testdata::start_minimum;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn strings_too_long_or_too_many_for_memory_are_refused_at_their_bounds() {
+        assert!(images_refused(2, 38).unwrap().contains("at least 3, got 2"));
+        assert_eq!(images_refused(3, 38), None);
+        assert_eq!(images_refused(220_752, 38), None);
+        let over = images_refused(220_753, 38).unwrap();
+        assert!(
+            over.contains("at most 220752 for 19 disks") && over.contains("got 220753"),
+            "{over}"
+        );
+        assert_eq!(images_refused(4096, 2048), None);
+        assert!(images_refused(4097, 2048).is_some());
+        assert!(images_refused(usize::MAX, 38).is_some());
+        // 2^28 / (16 x 38) = 441,505.7: the fast-mode paths of one 19-disk minimum.
+        assert_eq!(batch_refused(441_505, 16, 38), None);
+        let over = batch_refused(441_506, 16, 38).unwrap();
+        assert!(
+            over.contains("at most 441505 with 16 images for 19 disks"),
+            "{over}"
+        );
+        assert!(batch_refused(u64::MAX, 16, 38).is_some());
+        assert_eq!(batch_refused(128, 30, 2 * 4096), None);
+    }
 
     #[test]
     fn turn_and_speed2_are_the_dot_products() {

@@ -248,7 +248,12 @@ fn explore_loop(
         let mut attempts: Vec<StringAttempt> = Vec::with_capacity(strings as usize);
         while (attempts.len() as u64) < strings {
             match front.results.recv_timeout(Duration::from_millis(100)) {
-                Ok(Ok(a)) => {
+                Ok(Ok(mut a)) => {
+                    // Only a saddle's path is read again (the paper's descent starts from it):
+                    // the others would hold strings x images x coordinates until the commit.
+                    if a.outcome != Outcome::Saddle {
+                        a.images = None;
+                    }
                     attempts.push(a);
                     min_bar.inc(1);
                 }
