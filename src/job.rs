@@ -330,6 +330,13 @@ impl Job {
         }
     }
 
+    /// The checks of [`Job::parse`] on a job read back from a store (`path` names it in
+    /// messages): a store written by another version, or edited, gets an error instead of a run
+    /// that aborts on memory.
+    pub fn check(&self, path: &str) -> Result<(), JobError> {
+        self.validate(path)
+    }
+
     fn validate(&self, path: &str) -> Result<(), JobError> {
         let disks = self.disks().map_err(|m| field(path, "system", m))?;
         if self.name.trim().is_empty() {

@@ -2123,6 +2123,40 @@ fn regression_sql_json_keeps_every_column() {
     );
 }
 
+/// A store whose stored job the checks of `init` refuse (written by another version, or edited):
+/// `run` and `resume` stop with exit 2 and the field, before a run begins, and change nothing.
+#[test]
+fn refuses_a_stored_job_that_init_would_refuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = init_store(dir.path(), &data("tiny.json"), "x.db");
+    {
+        let c = Connection::open(&db).unwrap();
+        c.execute(
+            // A kick larger than half the box (harmless if unchecked: the strings leave the box).
+            "UPDATE job SET resolved = json_set(resolved, '$.params.kick', 0.9)",
+            [],
+        )
+        .unwrap();
+        c.close().unwrap();
+    }
+    for command in ["run", "resume"] {
+        let out = refused(
+            &[command, "--db", s(&db), "--workers", "1", "--quiet"],
+            2,
+            "the stored job is not usable",
+            &[&db],
+        );
+        for want in ["field `params.kick`", "0.9 is larger than half the box"] {
+            assert!(
+                out.stderr.contains(want),
+                "{command}: lacks {want:?}:\n{}",
+                out.stderr
+            );
+        }
+        assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
+    }
+}
+
 /// BUG: on a store where nothing is left to explore (queue empty, budget not reached) `status`
 /// still prints "about N s left": src/cli/batch.rs computes
 /// `remaining = (budget - explored).max(0).min(explored + queued + claimed)`, where `explored +`

@@ -144,6 +144,7 @@ pub fn run(args: RunArgs, command: &'static str) -> Result<(), CliError> {
     let flag = shutdown_flag();
     let summary = runner::run(&args.db, &opts, &flag).map_err(|e| match e {
         RunError::Store(s) => store_error(s),
+        RunError::Job(_) => CliError::Usage(e.to_string()),
         other => CliError::Failure(other.into()),
     })?;
     match summary.reason {

@@ -126,6 +126,8 @@ fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
 pub fn run(path: &Path, opts: &RunOptions, shutdown: &AtomicBool) -> Result<RunSummary, RunError> {
     let mut store = Store::open(path)?;
     let job = store.job()?;
+    job.check(&path.display().to_string())
+        .map_err(|e| RunError::Job(e.to_string()))?;
     let disks = job.disks().map_err(RunError::Job)?;
     let who = LeaseOwner::this_process();
     let run = store.begin_run(&who, opts.command, opts.workers, opts.lease_ttl)?;
