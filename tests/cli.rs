@@ -906,6 +906,10 @@ fn bad_input_table() {
         "box0.json",
         obj(serde_json::json!({ "coords": c, "box": [0.0, 1.0] })),
     );
+    let too_many = write(
+        "big.json",
+        obj(serde_json::json!({ "coords": vec![0.5; 2 * 4097], "radii": vec![0.001; 4097] })),
+    );
     let random = write(
         "random.json",
         obj(serde_json::json!({ "coords": random_coords(5) })),
@@ -941,6 +945,11 @@ fn bad_input_table() {
         ("radii count", &few_radii, "system of 18 disks needs 36"),
         ("radii not an array", &str_radii, "invalid type"),
         ("zero box side", &zero_box, "box side lx"),
+        (
+            "4097 disks",
+            &too_many,
+            "at most 4096 disks (every Hessian is a dense 2N x 2N matrix), got 4097",
+        ),
         (
             "misspelt radii",
             &misspelt,
