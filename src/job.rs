@@ -331,13 +331,14 @@ impl Job {
     }
 
     /// The checks of [`Job::parse`] on a job read back from a store (`path` names it in
-    /// messages): a store written by another version, or edited, gets an error instead of a run
-    /// that aborts on memory.
-    pub fn check(&self, path: &str) -> Result<(), JobError> {
+    /// messages), and its system: a store written by another version, or edited, gets an error
+    /// instead of a run that aborts on memory.
+    pub fn check(&self, path: &str) -> Result<HertzDisks, JobError> {
         self.validate(path)
     }
 
-    fn validate(&self, path: &str) -> Result<(), JobError> {
+    /// The checks of a job, and its system.
+    fn validate(&self, path: &str) -> Result<HertzDisks, JobError> {
         let disks = self.disks().map_err(|m| field(path, "system", m))?;
         if self.name.trim().is_empty() {
             return Err(field(path, "name", "must not be empty"));
@@ -505,7 +506,7 @@ impl Job {
                 "dt above 1 is unstable for kappa = 1 walls",
             ));
         }
-        Ok(())
+        Ok(disks)
     }
 }
 

@@ -251,13 +251,7 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
     let attempts: Vec<StringAttempt> = pool.install(|| {
         explore::StringSlot::all(args.seed, 0, args.strings)
             .into_par_iter()
-            .map(|slot| {
-                let mut a = explore::run_string(disks, &start, &p, slot);
-                if a.outcome != explore::Outcome::Saddle {
-                    a.images = None;
-                }
-                a
-            })
+            .map(|slot| explore::run_string(disks, &start, &p, slot).without_unused_path())
             .collect()
     });
     // Unique saddles, in string order, by the identity rule (with the saddles' own rattlers).

@@ -238,6 +238,18 @@ pub struct StringAttempt {
     pub images: Option<Images>,
 }
 
+impl StringAttempt {
+    /// Drop the path unless the outcome is a saddle: only a saddle's path is read again (by
+    /// [`connect`]: the paper's descent starts from it), and a batch that keeps every attempt
+    /// until its minimum is committed would otherwise hold strings x images x coordinates.
+    pub fn without_unused_path(mut self) -> Self {
+        if self.outcome != Outcome::Saddle {
+            self.images = None;
+        }
+        self
+    }
+}
+
 /// The kick of a string: which disk moves and in which direction.
 ///
 /// Stratified kicks (`Kicks::Stratified`): with the `n` candidate disks in an order shuffled by

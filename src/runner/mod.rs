@@ -126,9 +126,9 @@ fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
 pub fn run(path: &Path, opts: &RunOptions, shutdown: &AtomicBool) -> Result<RunSummary, RunError> {
     let mut store = Store::open(path)?;
     let job = store.job()?;
-    job.check(&path.display().to_string())
+    let disks = job
+        .check(&path.display().to_string())
         .map_err(|e| RunError::Job(e.to_string()))?;
-    let disks = job.disks().map_err(RunError::Job)?;
     let who = LeaseOwner::this_process();
     let run = store.begin_run(&who, opts.command, opts.workers, opts.lease_ttl)?;
     let result = explore_loop(&mut store, &job, &disks, &who, run, opts, shutdown);
@@ -250,13 +250,8 @@ fn explore_loop(
         let mut attempts: Vec<StringAttempt> = Vec::with_capacity(strings as usize);
         while (attempts.len() as u64) < strings {
             match front.results.recv_timeout(Duration::from_millis(100)) {
-                Ok(Ok(mut a)) => {
-                    // Only a saddle's path is read again (the paper's descent starts from it):
-                    // the others would hold strings x images x coordinates until the commit.
-                    if a.outcome != Outcome::Saddle {
-                        a.images = None;
-                    }
-                    attempts.push(a);
+                Ok(Ok(a)) => {
+                    attempts.push(a.without_unused_path());
                     min_bar.inc(1);
                 }
                 Ok(Err((string, message))) => {
