@@ -57,8 +57,12 @@ pub struct Contacts {
 pub struct PairList {
     radii: Vec<f64>,
     reference: Vec<f64>,
-    /// Candidates `i << 8 | j`, `count` of them, then copies of the last up to a multiple of 4.
-    codes: Vec<u16>,
+    /// Candidates `i < j` as the offsets `[2 i, 2 j]` of their coordinates, `count` of them,
+    /// then copies of the last up to a multiple of 4; every offset is below `2 radii.len() - 1`
+    /// (the AVX2 kernel's unchecked loads rely on it).
+    offsets: Vec<[u32; 2]>,
+    /// By candidate (the copies included): the radius sum `R_i + R_j`.
+    sums: Vec<f64>,
     count: usize,
     reach: f64,
     rebuilds: u64,
@@ -96,17 +100,23 @@ impl PairList {
         self.reference.clear();
         self.reference.extend_from_slice(x);
         self.reach = skin / 4.0;
-        self.codes.clear();
-        let codes = &mut self.codes;
+        self.offsets.clear();
+        let offsets = &mut self.offsets;
         for_each_pair_within(&d.radii, skin, x, |i, j, _, _, _, _| {
-            codes.push(((i << 8) | j) as u16)
+            offsets.push([2 * i as u32, 2 * j as u32])
         });
-        self.count = self.codes.len();
+        self.count = self.offsets.len();
         // (An empty list needs no padding.)
-        let pad = self.codes.last().copied().unwrap_or(0);
-        while !self.codes.len().is_multiple_of(4) {
-            self.codes.push(pad);
+        if let Some(&pad) = self.offsets.last() {
+            self.offsets.resize(self.count.next_multiple_of(4), pad);
         }
+        self.sums.clear();
+        let r = &d.radii;
+        self.sums.extend(
+            self.offsets
+                .iter()
+                .map(|&[a, b]| r[a as usize / 2] + r[b as usize / 2]),
+        );
     }
 }
 

@@ -4,9 +4,15 @@
 //! time with the scalar code's IEEE operations (no fused multiply-add) and summed in its order,
 //! so that the results are the same to the bit (tests/kernel_identity.rs).
 //!
+//! The contacts' coordinates are loaded pair by pair rather than gathered, and their terms
+//! added from registers: on the AMD EPYC (Zen 3) of session 16 this took the 19-disk evaluation
+//! from a pair list from about 345 to 235 ns (gathers there cost more than the square roots).
+//!
 //! `unsafe` is only the unaligned loads and stores (of bounds-checked slices of exactly the
-//! accessed length), the gathers (indices clamped to the slices) and the calls into the
-//! `#[target_feature(enable = "avx2")]` functions from [`evaluate`], after detecting AVX2.
+//! accessed length), the gathers (indices clamped to the slices), the loads and stores of a
+//! contact's coordinates and gradient entries at offsets below the slices' length (clamped, or a
+//! [`PairList`]'s, see [`add_group`]) and the calls into the `#[target_feature(enable = "avx2")]`
+//! functions from [`evaluate`], after detecting AVX2.
 
 use super::{poison, HertzDisks, PairList, CELL_LIST_MIN_DISKS, COINCIDENT};
 use std::arch::x86_64::*;
@@ -99,13 +105,6 @@ fn load8f(v: &[f32], at: usize) -> __m256 {
     let v = &v[at..at + 8];
     // SAFETY: `v` is 8 f32, the 32 bytes read.
     unsafe { _mm256_loadu_ps(v.as_ptr()) }
-}
-#[inline]
-#[target_feature(enable = "avx2")]
-fn load4u(v: &[u16], at: usize) -> __m128i {
-    let v = &v[at..at + 4];
-    // SAFETY: `v` is 4 u16, the 8 bytes read (the low half of the vector).
-    unsafe { _mm_loadl_epi64(v.as_ptr().cast()) }
 }
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -292,13 +291,11 @@ fn pair_search<const GRAD: bool, const CAP: usize, const BUF: usize>(
     pair
 }
 
-/// Contacts computed before any is added (so that their square-root chains overlap).
-const BLOCK: usize = 8;
-
 /// Adds the listed pairs `codes[..count]` (`i << 8 | j`, `i < j`) to `pair` and (with `GRAD`)
 /// `grad` in list order, as the scalar code's pair visitor: `pair += e`, `grad_i -= (fx, fy)`,
-/// `grad_j += (fx, fy)` with the terms of [`contact_core`]. `codes` holds `count` rounded up to 4
-/// (the entries past `count` are computed and dropped).
+/// `grad_j += (fx, fy)` with the terms of [`contact_terms`], 4 pairs at a time ([`add_group`]).
+/// `codes` holds `count` rounded up to 4 (the entries past `count` are computed and dropped, their
+/// disks clamped to `n - 1`).
 #[inline]
 #[target_feature(enable = "avx2")]
 fn drain<const GRAD: bool>(
@@ -311,44 +308,152 @@ fn drain<const GRAD: bool>(
     grad: &mut [f64],
 ) {
     let n = radii.len();
-    let mut e = [0.0; BLOCK];
-    let mut f = [0.0; 2 * BLOCK];
+    assert!(
+        n >= 1
+            && x.len() == 2 * n
+            && (!GRAD || grad.len() == 2 * n)
+            && count.next_multiple_of(4) <= codes.len()
+    );
+    let last = n - 1;
     let mut start = 0;
     while start < count {
-        let len = (count - start).min(BLOCK);
-        // All square roots of the block first, 4 pairs at a time ...
-        let mut t = 0;
-        while t < len {
-            let c = _mm_cvtepu16_epi32(load4u(codes, start + t));
-            let (a, b) = (_mm_srli_epi32::<8>(c), _mm_and_si128(c, _mm_set1_epi32(0xff)));
-            contact_core::<GRAD>(x, radii, kappa, a, b, &mut e, &mut f, t);
-            t += 4;
-        }
-        // ... then the sums, in list order.
-        for t in 0..len {
-            *pair += e[t];
-            if GRAD {
-                let code = codes[start + t] as usize;
-                let (i, j) = (code >> 8, code & 0xff);
-                debug_assert!(i < j && j < n);
-                let fxy = load2(&f, 2 * t);
-                store2(grad, 2 * i, _mm_sub_pd(load2(grad, 2 * i), fxy));
-                store2(grad, 2 * j, _mm_add_pd(load2(grad, 2 * j), fxy));
-            }
-        }
-        start += len;
+        let c = &codes[start..start + 4];
+        let ab = [0, 1, 2, 3].map(|k| {
+            [
+                ((c[k] >> 8) as usize).min(last),
+                ((c[k] & 0xff) as usize).min(last),
+            ]
+        });
+        let s = _mm256_add_pd(
+            _mm256_setr_pd(radii[ab[0][0]], radii[ab[1][0]], radii[ab[2][0]], radii[ab[3][0]]),
+            _mm256_setr_pd(radii[ab[0][1]], radii[ab[1][1]], radii[ab[2][1]], radii[ab[3][1]]),
+        );
+        let offsets = ab.map(|[a, b]| [2 * a as u32, 2 * b as u32]);
+        // SAFETY: every disk is at most `n - 1` (clamped), so every offset is below `2 n - 1`,
+        // and `x` (and with `GRAD` `grad`) has `2 n` entries (asserted above).
+        unsafe { add_group::<GRAD>(x, kappa, &offsets, s, count - start, pair, grad) };
+        start += 4;
     }
 }
 
-/// The scalar pair visitor for the 4 pairs `(a, b)` (lanes of disk indices, `a < b`): with `dx =
-/// x_a - x_b`, `r2 = dx^2 + dy^2`, `s = R_a + R_b`, `r = sqrt(r2)`, `delta = s - r` and `q =
-/// sqrt(sqrt(delta))`, the energy terms `delta delta q` into `e[to..to + 4]` and, with `GRAD`,
-/// the forces `(fx, fy) = (kappa delta q / r) (dx, dy)` (`(kappa delta q, 0)` when `r <=
-/// COINCIDENT`) into `f[2 to..2 to + 8]`. A pair failing the scalar test `r2 < s^2` (a candidate
-/// of the single-precision search that does not overlap) gives `+0` in every output, which adds
-/// nothing: the sums start at `+0`, pair and wall terms are `>= +0`, and no gradient entry is ever
-/// `-0` (in round-to-nearest `a + b` and `a - b` are `-0` only when `a` is). Lanes are clamped to
-/// `n - 1`, so that any lanes (those past the end of a list) are safe to gather.
+/// [`drain`] of a [`PairList`]'s candidates, from its coordinate offsets and radius sums.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn drain_listed(x: &[f64], kappa: f64, list: &PairList, pair: &mut f64, grad: &mut [f64]) {
+    let (count, offsets, sums) = (list.count, &list.offsets[..], &list.sums[..]);
+    assert!(x.len() == 2 * list.radii.len() && grad.len() == x.len());
+    assert!(sums.len() == offsets.len() && count.next_multiple_of(4) == offsets.len());
+    let mut start = 0;
+    while start < count {
+        // SAFETY: a list's offsets are below `2 n - 1` for the `n` disks it was built for (see
+        // `PairList::offsets`), and `x` and `grad` have `2 n` entries (asserted above).
+        unsafe {
+            add_group::<true>(
+                x,
+                kappa,
+                &offsets[start..start + 4],
+                load4(sums, start),
+                count - start,
+                pair,
+                grad,
+            )
+        };
+        start += 4;
+    }
+}
+
+/// The 4 pairs at the coordinate offsets `offsets` (`[2 i, 2 j]`) with the radius sums `s`: their
+/// terms ([`contact_terms`]), of which the first `len` (at most 4) are added to `pair` and (with
+/// `GRAD`) to `grad`, in order: `pair += e`, `grad_i -= (fx, fy)`, `grad_j += (fx, fy)`. The terms
+/// stay in registers: the loads are of the coordinates and gradient entries only.
+///
+/// # Safety
+///
+/// The CPU has AVX2, and every offset is below `x.len() - 1` and (with `GRAD`) `grad.len() - 1`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn add_group<const GRAD: bool>(
+    x: &[f64],
+    kappa: f64,
+    offsets: &[[u32; 2]],
+    s: __m256d,
+    len: usize,
+    pair: &mut f64,
+    grad: &mut [f64],
+) {
+    let o: [[u32; 2]; 4] = offsets[..4].try_into().expect("4 offsets");
+    debug_assert!(o.iter().all(|&[a, b]| (a.max(b) as usize) + 1 < x.len()));
+    // SAFETY: each offset is below `x.len() - 1` (the caller's promise): the 16 bytes read lie
+    // in `x`.
+    let at = |k: u32| unsafe { _mm_loadu_pd(x.as_ptr().add(k as usize)) };
+    let (pa, pb) = (o.map(|[a, _]| at(a)), o.map(|[_, b]| at(b)));
+    // [x0 y0 x2 y2] and [x1 y1 x3 y3], then [x0 x1 x2 x3] and [y0 y1 y2 y3].
+    let (la, ha) = (_mm256_set_m128d(pa[2], pa[0]), _mm256_set_m128d(pa[3], pa[1]));
+    let (lb, hb) = (_mm256_set_m128d(pb[2], pb[0]), _mm256_set_m128d(pb[3], pb[1]));
+    let dx = _mm256_sub_pd(_mm256_unpacklo_pd(la, ha), _mm256_unpacklo_pd(lb, hb));
+    let dy = _mm256_sub_pd(_mm256_unpackhi_pd(la, ha), _mm256_unpackhi_pd(lb, hb));
+    let (e, fx, fy) = contact_terms::<GRAD>(dx, dy, s, kappa);
+    let (elo, ehi) = (_mm256_castpd256_pd128(e), _mm256_extractf128_pd::<1>(e));
+    let es = [elo, _mm_unpackhi_pd(elo, elo), ehi, _mm_unpackhi_pd(ehi, ehi)];
+    // [fx0 fy0 fx2 fy2] and [fx1 fy1 fx3 fy3], then each pair's (fx, fy).
+    let (lo, hi) = (_mm256_unpacklo_pd(fx, fy), _mm256_unpackhi_pd(fx, fy));
+    let fs = [
+        _mm256_castpd256_pd128(lo),
+        _mm256_castpd256_pd128(hi),
+        _mm256_extractf128_pd::<1>(lo),
+        _mm256_extractf128_pd::<1>(hi),
+    ];
+    let g = grad.as_mut_ptr();
+    for (t, &[a, b]) in o.iter().enumerate().take(len) {
+        *pair += _mm_cvtsd_f64(es[t]);
+        if GRAD {
+            debug_assert!((a.max(b) as usize) + 1 < grad.len());
+            // SAFETY: each offset is below `grad.len() - 1` (the caller's promise).
+            unsafe {
+                let (ga, gb) = (g.add(a as usize), g.add(b as usize));
+                _mm_storeu_pd(ga, _mm_sub_pd(_mm_loadu_pd(ga), fs[t]));
+                _mm_storeu_pd(gb, _mm_add_pd(_mm_loadu_pd(gb), fs[t]));
+            }
+        }
+    }
+}
+
+/// The scalar pair visitor's terms for 4 pairs with the differences `dx = x_a - x_b`, `dy` and
+/// the radius sums `s`: with `r2 = dx^2 + dy^2`, `r = sqrt(r2)`, `delta = s - r` and `q =
+/// sqrt(sqrt(delta))`, the energy terms `delta delta q` and, with `GRAD` (else zero), the forces
+/// `(fx, fy) = (kappa delta q / r) (dx, dy)` (`(kappa delta q, 0)` when `r <= COINCIDENT`). A pair
+/// failing the scalar test `r2 < s^2` (a candidate that does not overlap) gives `+0` in every
+/// output, which adds nothing: the sums start at `+0`, pair and wall terms are `>= +0`, and no
+/// gradient entry is ever `-0` (in round-to-nearest `a + b` and `a - b` are `-0` only when `a` is).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn contact_terms<const GRAD: bool>(
+    dx: __m256d,
+    dy: __m256d,
+    s: __m256d,
+    kappa: f64,
+) -> (__m256d, __m256d, __m256d) {
+    let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+    let hit = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(s, s));
+    let r = _mm256_sqrt_pd(r2);
+    let delta = _mm256_sub_pd(s, r);
+    let q = _mm256_sqrt_pd(_mm256_sqrt_pd(delta));
+    let e = _mm256_and_pd(_mm256_mul_pd(_mm256_mul_pd(delta, delta), q), hit);
+    if !GRAD {
+        return (e, _mm256_setzero_pd(), _mm256_setzero_pd());
+    }
+    let fv = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(kappa), delta), q);
+    let c = _mm256_div_pd(fv, r);
+    let apart = _mm256_cmp_pd::<_CMP_GT_OQ>(r, _mm256_set1_pd(COINCIDENT));
+    let fx = _mm256_and_pd(_mm256_blendv_pd(fv, _mm256_mul_pd(c, dx), apart), hit);
+    let fy = _mm256_and_pd(_mm256_and_pd(_mm256_mul_pd(c, dy), apart), hit);
+    (e, fx, fy)
+}
+
+/// [`contact_terms`] for the 4 pairs `(a, b)` (lanes of disk indices, clamped to `n - 1`, so that
+/// any lanes are safe to gather), the energy terms stored into `e[to..to + 4]` and, with `GRAD`,
+/// the forces into `f[2 to..2 to + 8]` as `(fx, fy)` by pair: the cell list's kernel, which sums
+/// them later in the scalar order.
 #[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
@@ -380,25 +485,14 @@ fn contact_core<const GRAD: bool>(
             _mm256_i32gather_pd::<8>(radii.as_ptr(), b),
         )
     };
-    let dx = _mm256_sub_pd(xa, xb);
-    let dy = _mm256_sub_pd(ya, yb);
-    let s = _mm256_add_pd(ra, rb);
-    let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
-    let hit = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(s, s));
-    let r = _mm256_sqrt_pd(r2);
-    let delta = _mm256_sub_pd(s, r);
-    let q = _mm256_sqrt_pd(_mm256_sqrt_pd(delta));
-    store4(
-        e,
-        to,
-        _mm256_and_pd(_mm256_mul_pd(_mm256_mul_pd(delta, delta), q), hit),
+    let (ev, fx, fy) = contact_terms::<GRAD>(
+        _mm256_sub_pd(xa, xb),
+        _mm256_sub_pd(ya, yb),
+        _mm256_add_pd(ra, rb),
+        kappa,
     );
+    store4(e, to, ev);
     if GRAD {
-        let fv = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(kappa), delta), q);
-        let c = _mm256_div_pd(fv, r);
-        let apart = _mm256_cmp_pd::<_CMP_GT_OQ>(r, _mm256_set1_pd(COINCIDENT));
-        let fx = _mm256_and_pd(_mm256_blendv_pd(fv, _mm256_mul_pd(c, dx), apart), hit);
-        let fy = _mm256_and_pd(_mm256_and_pd(_mm256_mul_pd(c, dy), apart), hit);
         // [fx0 fy0 fx2 fy2] and [fx1 fy1 fx3 fy3], then [fx0 fy0 fx1 fy1], [fx2 fy2 fx3 fy3].
         let (lo, hi) = (_mm256_unpacklo_pd(fx, fy), _mm256_unpackhi_pd(fx, fy));
         store4(f, 2 * to, _mm256_permute2f128_pd::<0x20>(lo, hi));
@@ -847,7 +941,7 @@ fn listed(d: &HertzDisks, x: &[f64], grad: &mut [f64], list: &mut PairList) -> O
         list.rebuild(d, x);
     }
     let mut pair = 0.0;
-    drain::<true>(x, &d.radii, d.kappa, &list.codes, list.count, &mut pair, grad);
+    drain_listed(x, d.kappa, list, &mut pair, grad);
     Some((pair, walls::<true>(&d.radii, x, d.lx, d.ly, d.kappa, grad)))
 }
 
