@@ -97,14 +97,31 @@ impl Images {
         out.data.clear();
         cumulative.clear();
         cumulative.resize(keep, 0.0);
-        for j in 1..keep {
-            let d: f64 = self
+        // The squared lengths of the segments first, four at a time: each is the same sum in
+        // coordinate order, but four independent chains of additions run at once.
+        let mut j = 1;
+        while j + 4 <= keep {
+            let mut d = [0.0; 4];
+            let segments: [(&[f64], &[f64]); 4] =
+                std::array::from_fn(|l| (self.image(j + l), self.image(j + l - 1)));
+            for c in 0..dim {
+                for (dl, (a, b)) in d.iter_mut().zip(&segments) {
+                    *dl += (a[c] - b[c]) * (a[c] - b[c]);
+                }
+            }
+            cumulative[j..j + 4].copy_from_slice(&d);
+            j += 4;
+        }
+        for j in j..keep {
+            cumulative[j] = self
                 .image(j)
                 .iter()
                 .zip(self.image(j - 1))
                 .map(|(a, b)| (a - b) * (a - b))
                 .sum();
-            cumulative[j] = cumulative[j - 1] + d.sqrt();
+        }
+        for j in 1..keep {
+            cumulative[j] = cumulative[j - 1] + cumulative[j].sqrt();
         }
         let total = cumulative[keep - 1];
         if total.is_nan() || total <= 0.0 {
