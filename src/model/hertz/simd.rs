@@ -11,7 +11,7 @@
 //! `unsafe` is only the unaligned loads and stores (of bounds-checked slices of exactly the
 //! accessed length), the gathers (indices clamped to the slices), the loads and stores of a
 //! contact's coordinates and gradient entries at offsets below the slices' length (clamped, or a
-//! [`PairList`]'s, see [`add_group`]) and the calls into the `#[target_feature(enable = "avx2")]`
+//! [`PairList`]'s, see [`group_terms`]) and the calls into the `#[target_feature(enable = "avx2")]`
 //! functions from [`evaluate`], after detecting AVX2.
 
 use super::{poison, HertzDisks, PairList, CELL_LIST_MIN_DISKS, COINCIDENT};
@@ -293,7 +293,7 @@ fn pair_search<const GRAD: bool, const CAP: usize, const BUF: usize>(
 
 /// Adds the listed pairs `codes[..count]` (`i << 8 | j`, `i < j`) to `pair` and (with `GRAD`)
 /// `grad` in list order, as the scalar code's pair visitor: `pair += e`, `grad_i -= (fx, fy)`,
-/// `grad_j += (fx, fy)` with the terms of [`contact_terms`], 4 pairs at a time ([`add_group`]).
+/// `grad_j += (fx, fy)` with the terms of [`contact_terms`], 4 pairs at a time ([`group_terms`], [`add_terms`]).
 /// `codes` holds `count` rounded up to 4 (the entries past `count` are computed and dropped, their
 /// disks clamped to `n - 1`).
 #[inline]
@@ -331,7 +331,10 @@ fn drain<const GRAD: bool>(
         let offsets = ab.map(|[a, b]| [2 * a as u32, 2 * b as u32]);
         // SAFETY: every disk is at most `n - 1` (clamped), so every offset is below `2 n - 1`,
         // and `x` (and with `GRAD` `grad`) has `2 n` entries (asserted above).
-        unsafe { add_group::<GRAD>(x, kappa, &offsets, s, count - start, pair, grad) };
+        unsafe {
+            let terms = group_terms::<GRAD>(x, kappa, &offsets, s);
+            add_terms::<GRAD>(&offsets, count - start, terms, pair, grad);
+        }
         start += 4;
     }
 }
@@ -343,56 +346,72 @@ fn drain_listed(x: &[f64], kappa: f64, list: &PairList, pair: &mut f64, grad: &m
     let (count, offsets, sums) = (list.count, &list.offsets[..], &list.sums[..]);
     assert!(x.len() == 2 * list.radii.len() && grad.len() == x.len());
     assert!(sums.len() == offsets.len() && count.next_multiple_of(4) == offsets.len());
+    // SAFETY (of each call below): a list's offsets are below `2 n - 1` for the `n` disks it was
+    // built for (see `PairList::offsets`), and `x` and `grad` have `2 n` entries (asserted above).
+    let terms =
+        |start: usize| unsafe { group_terms::<true>(x, kappa, &offsets[start..], load4(sums, start)) };
+    if count == 0 {
+        return;
+    }
+    // One group's terms ahead of its sums (software pipelining: the next group's square roots
+    // start before this group's additions; 213 to 200 ns at 19 disks in session 16).
+    let mut current = terms(0);
     let mut start = 0;
     while start < count {
-        // SAFETY: a list's offsets are below `2 n - 1` for the `n` disks it was built for (see
-        // `PairList::offsets`), and `x` and `grad` have `2 n` entries (asserted above).
-        unsafe {
-            add_group::<true>(
-                x,
-                kappa,
-                &offsets[start..start + 4],
-                load4(sums, start),
-                count - start,
-                pair,
-                grad,
-            )
+        let next = if start + 4 < count {
+            terms(start + 4)
+        } else {
+            current
         };
+        // SAFETY: as above.
+        unsafe { add_terms::<true>(&offsets[start..], count - start, current, pair, grad) };
+        current = next;
         start += 4;
     }
 }
 
-/// The 4 pairs at the coordinate offsets `offsets` (`[2 i, 2 j]`) with the radius sums `s`: their
-/// terms ([`contact_terms`]), of which the first `len` (at most 4) are added to `pair` and (with
-/// `GRAD`) to `grad`, in order: `pair += e`, `grad_i -= (fx, fy)`, `grad_j += (fx, fy)`. The terms
-/// stay in registers: the loads are of the coordinates and gradient entries only.
+/// The terms ([`contact_terms`]) of the 4 pairs at the coordinate offsets `offsets` (`[2 i, 2 j]`)
+/// with the radius sums `s`, kept in registers: the loads are of the coordinates only.
 ///
 /// # Safety
 ///
-/// The CPU has AVX2, and every offset is below `x.len() - 1` and (with `GRAD`) `grad.len() - 1`.
+/// The CPU has AVX2, and every offset is below `x.len() - 1`.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn add_group<const GRAD: bool>(
-    x: &[f64],
-    kappa: f64,
-    offsets: &[[u32; 2]],
-    s: __m256d,
-    len: usize,
-    pair: &mut f64,
-    grad: &mut [f64],
-) {
-    let o: [[u32; 2]; 4] = offsets[..4].try_into().expect("4 offsets");
+unsafe fn group_terms<const GRAD: bool>(x: &[f64], kappa: f64, offsets: &[[u32; 2]], s: __m256d) -> Terms {
+    let o = &offsets[..4];
     debug_assert!(o.iter().all(|&[a, b]| (a.max(b) as usize) + 1 < x.len()));
     // SAFETY: each offset is below `x.len() - 1` (the caller's promise): the 16 bytes read lie
     // in `x`.
     let at = |k: u32| unsafe { _mm_loadu_pd(x.as_ptr().add(k as usize)) };
-    let (pa, pb) = (o.map(|[a, _]| at(a)), o.map(|[_, b]| at(b)));
+    let (pa, pb): ([__m128d; 4], [__m128d; 4]) = (
+        std::array::from_fn(|k| at(o[k][0])),
+        std::array::from_fn(|k| at(o[k][1])),
+    );
     // [x0 y0 x2 y2] and [x1 y1 x3 y3], then [x0 x1 x2 x3] and [y0 y1 y2 y3].
     let (la, ha) = (_mm256_set_m128d(pa[2], pa[0]), _mm256_set_m128d(pa[3], pa[1]));
     let (lb, hb) = (_mm256_set_m128d(pb[2], pb[0]), _mm256_set_m128d(pb[3], pb[1]));
     let dx = _mm256_sub_pd(_mm256_unpacklo_pd(la, ha), _mm256_unpacklo_pd(lb, hb));
     let dy = _mm256_sub_pd(_mm256_unpackhi_pd(la, ha), _mm256_unpackhi_pd(lb, hb));
-    let (e, fx, fy) = contact_terms::<GRAD>(dx, dy, s, kappa);
+    contact_terms::<GRAD>(dx, dy, s, kappa)
+}
+
+/// Adds the first `len` (at most 4) of the terms `(e, fx, fy)` of the pairs at `offsets` to `pair`
+/// and (with `GRAD`) to `grad`, in order: `pair += e`, `grad_i -= (fx, fy)`, `grad_j += (fx, fy)`,
+/// from registers.
+///
+/// # Safety
+///
+/// The CPU has AVX2, and with `GRAD` every offset is below `grad.len() - 1`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn add_terms<const GRAD: bool>(
+    offsets: &[[u32; 2]],
+    len: usize,
+    (e, fx, fy): Terms,
+    pair: &mut f64,
+    grad: &mut [f64],
+) {
     let (elo, ehi) = (_mm256_castpd256_pd128(e), _mm256_extractf128_pd::<1>(e));
     let es = [elo, _mm_unpackhi_pd(elo, elo), ehi, _mm_unpackhi_pd(ehi, ehi)];
     // [fx0 fy0 fx2 fy2] and [fx1 fy1 fx3 fy3], then each pair's (fx, fy).
@@ -404,7 +423,7 @@ unsafe fn add_group<const GRAD: bool>(
         _mm256_extractf128_pd::<1>(hi),
     ];
     let g = grad.as_mut_ptr();
-    for (t, &[a, b]) in o.iter().enumerate().take(len) {
+    for (t, &[a, b]) in offsets[..4].iter().enumerate().take(len) {
         *pair += _mm_cvtsd_f64(es[t]);
         if GRAD {
             debug_assert!((a.max(b) as usize) + 1 < grad.len());
@@ -418,6 +437,9 @@ unsafe fn add_group<const GRAD: bool>(
     }
 }
 
+/// The energy terms and the forces' x and y components of 4 pairs.
+type Terms = (__m256d, __m256d, __m256d);
+
 /// The scalar pair visitor's terms for 4 pairs with the differences `dx = x_a - x_b`, `dy` and
 /// the radius sums `s`: with `r2 = dx^2 + dy^2`, `r = sqrt(r2)`, `delta = s - r` and `q =
 /// sqrt(sqrt(delta))`, the energy terms `delta delta q` and, with `GRAD` (else zero), the forces
@@ -427,12 +449,7 @@ unsafe fn add_group<const GRAD: bool>(
 /// gradient entry is ever `-0` (in round-to-nearest `a + b` and `a - b` are `-0` only when `a` is).
 #[inline]
 #[target_feature(enable = "avx2")]
-fn contact_terms<const GRAD: bool>(
-    dx: __m256d,
-    dy: __m256d,
-    s: __m256d,
-    kappa: f64,
-) -> (__m256d, __m256d, __m256d) {
+fn contact_terms<const GRAD: bool>(dx: __m256d, dy: __m256d, s: __m256d, kappa: f64) -> Terms {
     let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
     let hit = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(s, s));
     let r = _mm256_sqrt_pd(r2);
