@@ -305,7 +305,7 @@ impl Job {
             method: file.method,
             params,
         };
-        job.validate(path)?;
+        job.check(path)?;
         Ok(job)
     }
 
@@ -330,15 +330,10 @@ impl Job {
         }
     }
 
-    /// The checks of [`Job::parse`] on a job read back from a store (`path` names it in
-    /// messages), and its system: a store written by another version, or edited, gets an error
-    /// instead of a run that aborts on memory.
+    /// The checks of a job, and its system: those of [`Job::parse`], and of a job read back from
+    /// a store (`path` names it in messages), so that a store written by another version, or
+    /// edited, gets an error instead of a run that aborts on memory.
     pub fn check(&self, path: &str) -> Result<HertzDisks, JobError> {
-        self.validate(path)
-    }
-
-    /// The checks of a job, and its system.
-    fn validate(&self, path: &str) -> Result<HertzDisks, JobError> {
         let disks = self.disks().map_err(|m| field(path, "system", m))?;
         if self.name.trim().is_empty() {
             return Err(field(path, "name", "must not be empty"));

@@ -97,28 +97,14 @@ impl Images {
         out.data.clear();
         cumulative.clear();
         cumulative.resize(keep, 0.0);
-        // The squared lengths of the segments first, four at a time: each is the same sum in
-        // coordinate order, but four independent chains of additions run at once.
+        // The squared lengths of the segments first, four at a time (then one at a time).
         let mut j = 1;
         while j + 4 <= keep {
-            let mut d = [0.0; 4];
-            let segments: [(&[f64], &[f64]); 4] =
-                std::array::from_fn(|l| (self.image(j + l), self.image(j + l - 1)));
-            for c in 0..dim {
-                for (dl, (a, b)) in d.iter_mut().zip(&segments) {
-                    *dl += (a[c] - b[c]) * (a[c] - b[c]);
-                }
-            }
-            cumulative[j..j + 4].copy_from_slice(&d);
+            cumulative[j..j + 4].copy_from_slice(&self.squared_lengths::<4>(j));
             j += 4;
         }
         for j in j..keep {
-            cumulative[j] = self
-                .image(j)
-                .iter()
-                .zip(self.image(j - 1))
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum();
+            cumulative[j] = self.squared_lengths::<1>(j)[0];
         }
         for j in 1..keep {
             cumulative[j] = cumulative[j - 1] + cumulative[j].sqrt();
@@ -145,6 +131,20 @@ impl Images {
             let (a, b) = (self.image(seg - 1), self.image(seg));
             out.data.extend(a.iter().zip(b).map(|(p, q)| p + t * (q - p)));
         }
+    }
+
+    /// `|x_k - x_{k-1}|^2` for the `L` segments `k = j..j + L`, each summed in coordinate order:
+    /// `L` independent chains of additions that run at once.
+    fn squared_lengths<const L: usize>(&self, j: usize) -> [f64; L] {
+        let segments: [(&[f64], &[f64]); L] =
+            std::array::from_fn(|l| (self.image(j + l), self.image(j + l - 1)));
+        let mut d = [0.0; L];
+        for c in 0..self.dim {
+            for (dl, (a, b)) in d.iter_mut().zip(&segments) {
+                *dl += (a[c] - b[c]) * (a[c] - b[c]);
+            }
+        }
+        d
     }
 
     /// Largest coordinate difference between two strings of the same shape (NaN differences

@@ -293,9 +293,9 @@ fn pair_search<const GRAD: bool, const CAP: usize, const BUF: usize>(
 
 /// Adds the listed pairs `codes[..count]` (`i << 8 | j`, `i < j`) to `pair` and (with `GRAD`)
 /// `grad` in list order, as the scalar code's pair visitor: `pair += e`, `grad_i -= (fx, fy)`,
-/// `grad_j += (fx, fy)` with the terms of [`contact_terms`], 4 pairs at a time ([`group_terms`], [`add_terms`]).
-/// `codes` holds `count` rounded up to 4 (the entries past `count` are computed and dropped, their
-/// disks clamped to `n - 1`).
+/// `grad_j += (fx, fy)` with the terms of [`contact_terms`], 4 pairs at a time ([`group_terms`],
+/// [`add_terms`]). `codes` holds `count` rounded up to 4 (the entries past `count` are computed
+/// and dropped, their disks clamped to `n - 1`).
 #[inline]
 #[target_feature(enable = "avx2")]
 fn drain<const GRAD: bool>(
