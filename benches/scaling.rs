@@ -212,8 +212,7 @@ fn child(spec: &str) {
 
     // Unit costs at the minimum.
     let mut g = vec![0.0; disks.dim()];
-    // As strings and descents evaluate: with a pair list (below the cell list's 96 disks; from
-    // there on the list is not used).
+    // As strings and descents evaluate: with a pair list.
     let mut list = PairList::new();
     let eval_ns = ns_per_call(|| disks.energy_gradient_listed(black_box(&start.coords), &mut g, &mut list));
     let hessian_s = best_seconds(0.5, || disks.hessian(black_box(&start.coords)));

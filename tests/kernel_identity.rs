@@ -2,8 +2,10 @@
 //! `Kernel::Avx2`, compared on the same machine) and by the `Landscape` methods, against a frozen
 //! copy of the scalar code (src/model/hertz.rs before the AVX2 kernel: `for_each_overlap`, the
 //! cell list, `for_each_wall`, `poison`, `energy` and `energy_gradient`, copied verbatim apart
-//! from taking the system's parameters as arguments). On an AVX2 machine the AVX2 kernel must
-//! have run wherever it takes the input (`takes`), so that it cannot silently fall back.
+//! from taking the system's parameters as arguments; since session 17 the cell list visits its
+//! pairs in the all-pairs loop's order, `i < j` lexicographic, which pair lists of every size
+//! reproduce). On an AVX2 machine the AVX2 kernel must have run wherever it takes the input
+//! (`takes`), so that it cannot silently fall back.
 //!
 //! Every floating-point result (energy, every gradient entry, the Hessian and the contact list)
 //! must agree to the bit (`to_bits`), NaN included, on random configurations of 19 to 300 disks:
@@ -78,6 +80,7 @@ mod reference {
                 order[fill[c]] = i;
                 fill[c] += 1;
             }
+            let mut found = Vec::new();
             let mut pair = |i: usize, j: usize| {
                 let (a, b) = if i < j { (i, j) } else { (j, i) };
                 let dx = x[2 * a] - x[2 * b];
@@ -85,7 +88,7 @@ mod reference {
                 let s = self.radii[a] + self.radii[b];
                 let r2 = dx * dx + dy * dy;
                 if r2 < s * s {
-                    visit(a, b, dx, dy, r2, s);
+                    found.push((a, b, dx, dy, r2, s));
                 }
             };
             for cy in 0..ncy {
@@ -111,6 +114,10 @@ mod reference {
                         }
                     }
                 }
+            }
+            found.sort_by_key(|&(a, b, ..)| (a, b));
+            for (a, b, dx, dy, r2, s) in found {
+                visit(a, b, dx, dy, r2, s);
             }
         }
 
@@ -453,9 +460,9 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
     let e = d.energy_gradient_listed(x, &mut g, &mut list);
     prop_assert_eq!(e.to_bits(), e_ref.to_bits(), "listed energy {} vs {}", e, e_ref);
     prop_assert_eq!(bits(&g), bits(&g_ref), "listed gradient differs");
-    // (`avx2`: coordinates NaN or at most 2^20, which the list is built at; it serves only
-    // points near finite ones.)
-    let built = avx2 && d.n() < 96 && lists_used();
+    // (On an AVX2 machine, at any size: coordinates NaN or at most 2^20, which the list is
+    // built at, crowded or not; it serves only points near finite ones.)
+    let built = lists_used() && x.iter().all(|v| v.is_nan() || v.abs() <= 1048576.0);
     prop_assert_eq!(list.rebuilds(), u64::from(built), "the list was (not) built");
     if built && x.iter().all(|v| v.is_finite()) {
         let mut state = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
@@ -691,9 +698,9 @@ fn pair_list_is_rebuilt_for_other_radii() {
     );
 }
 
-/// One list follows random walks of random configurations of systems of 19 to 95 disks (steps of
-/// a tenth of the reach, so that it serves many points between rebuilds); every point against
-/// the reference.
+/// One list follows random walks of random configurations of systems of 19 to 300 disks (below
+/// and from the cell list's size; steps of a tenth of the reach, so that it serves many points
+/// between rebuilds); every point against the reference.
 #[test]
 fn pair_list_follows_random_walks() {
     let mut walks = 0;
@@ -703,6 +710,8 @@ fn pair_list_follows_random_walks() {
         system(64),
         system(95),
         HertzDisks::new(vec![0.11; 19], 1.0, 1.0, 1.0).unwrap(),
+        system(96),
+        system(300),
     ];
     let mut list = PairList::new();
     let mut served = 0;

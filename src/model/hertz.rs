@@ -51,8 +51,9 @@ pub struct Contacts {
 /// magnitude does not enter: a difference of f64 numbers is off by a relative `u`.
 ///
 /// A list remembers the radii it was built for and is rebuilt for other radii (the box and
-/// `kappa` do not enter it). The AVX2 kernel uses it for systems below the cell list's size;
-/// elsewhere it is ignored.
+/// `kappa` do not enter it). From the cell list's size on, a rebuild finds the same pairs, in
+/// the same order, with the cell search (cells of side `2 max R + skin`, see
+/// [`HertzDisks::for_each_pair_cells`]). The AVX2 kernel uses the list; elsewhere it is ignored.
 #[derive(Debug, Clone, Default)]
 pub struct PairList {
     radii: Vec<f64>,
@@ -63,6 +64,8 @@ pub struct PairList {
     offsets: Vec<[u32; 2]>,
     /// By candidate (the copies included): the radius sum `R_i + R_j`.
     sums: Vec<f64>,
+    /// Scratch of a rebuild by the cell search.
+    keys: Vec<u64>,
     count: usize,
     reach: f64,
     rebuilds: u64,
@@ -89,11 +92,11 @@ impl PairList {
         self.count
     }
 
-    /// Rebuilds the list at `x` for `d` (`x` of length `2 n`, `n < 256`).
+    /// Rebuilds the list at `x` for `d` (`x` of length `2 n`).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     fn rebuild(&mut self, d: &HertzDisks, x: &[f64]) {
         let n = d.radii.len();
-        assert!(n < 256 && x.len() == 2 * n);
+        assert!(n <= MAX_DISKS && x.len() == 2 * n);
         let skin = d.max_radius / 8.0;
         self.rebuilds += 1;
         self.radii.clone_from(&d.radii);
@@ -101,10 +104,17 @@ impl PairList {
         self.reference.extend_from_slice(x);
         self.reach = skin / 4.0;
         self.offsets.clear();
-        let offsets = &mut self.offsets;
-        for_each_pair_within(&d.radii, skin, x, |i, j, _, _, _, _| {
-            offsets.push([2 * i as u32, 2 * j as u32])
-        });
+        if n < CELL_LIST_MIN_DISKS {
+            let offsets = &mut self.offsets;
+            for_each_pair_within(&d.radii, skin, x, |i, j, _, _, _, _| {
+                offsets.push([2 * i as u32, 2 * j as u32])
+            });
+        } else {
+            // (Keys `i 2^32 + j`; `as u32` keeps `j`.)
+            d.cell_pairs(skin, x, &mut self.keys);
+            let offsets = self.keys.iter().map(|&k| [2 * (k >> 32) as u32, 2 * k as u32]);
+            self.offsets.extend(offsets);
+        }
         self.count = self.offsets.len();
         // (An empty list needs no padding.)
         if let Some(&pad) = self.offsets.last() {
@@ -143,6 +153,30 @@ fn for_each_pair_within(
                 visit(i, j, dx, dy, r2, s);
             }
         }
+    }
+}
+
+/// The cells of [`HertzDisks::for_each_pair_cells`]: `ncx` by `ncy`, of sides `wx` and `wy`.
+#[derive(Debug, Clone, Copy)]
+struct CellGrid {
+    ncx: usize,
+    ncy: usize,
+    wx: f64,
+    wy: f64,
+}
+
+impl CellGrid {
+    /// The cell index along `axis` (0 for x) of the coordinate `q`: `min(max(floor(q / w), 0),
+    /// cells - 1)`, as a float (NaN goes to 0 as `f64::max` ignores it, `-inf` to 0, `+inf` and
+    /// huge values to the last cell).
+    #[inline]
+    fn index(&self, q: f64, axis: usize) -> f64 {
+        let (w, cells) = if axis == 0 {
+            (self.wx, self.ncx)
+        } else {
+            (self.wy, self.ncy)
+        };
+        (q / w).floor().max(0.0).min((cells - 1) as f64)
     }
 }
 
@@ -377,24 +411,55 @@ impl HertzDisks {
         if self.radii.len() < CELL_LIST_MIN_DISKS {
             for_each_pair_within(&self.radii, 0.0, x, visit);
         } else {
-            self.for_each_overlap_cells(x, visit);
+            self.for_each_pair_cells(0.0, x, visit);
         }
     }
 
-    /// Cell-list pair search: cells of side at least `2 max R`, so overlapping disks sit in the
-    /// same or adjacent cells. Disks outside the box are clamped into the border cells, which keeps
-    /// the search exact (clamping never separates two cells by more than one).
-    fn for_each_overlap_cells(&self, x: &[f64], mut visit: impl FnMut(usize, usize, f64, f64, f64, f64)) {
-        let n = self.radii.len();
-        let cell = 2.0 * self.max_radius;
+    /// The cell list's grid: cells of side at least `2 max R + pad`, `ncx` by `ncy` of them.
+    fn cell_grid(&self, pad: f64) -> CellGrid {
+        let cell = 2.0 * self.max_radius + pad;
         let ncx = ((self.lx / cell).floor() as usize).max(1);
         let ncy = ((self.ly / cell).floor() as usize).max(1);
-        let (wx, wy) = (self.lx / ncx as f64, self.ly / ncy as f64);
+        CellGrid {
+            ncx,
+            ncy,
+            wx: self.lx / ncx as f64,
+            wy: self.ly / ncy as f64,
+        }
+    }
+
+    /// Cell-list pair search, visiting the pairs closer than `s = (R_i + pad) + R_j` (`pad = 0`
+    /// adds exactly nothing; `pad > 0` is a [`PairList`]'s skin) in the all-pairs search's order,
+    /// `i < j` lexicographic, so that the sums do not depend on the search.
+    fn for_each_pair_cells(
+        &self,
+        pad: f64,
+        x: &[f64],
+        mut visit: impl FnMut(usize, usize, f64, f64, f64, f64),
+    ) {
+        let mut keys = Vec::new();
+        self.cell_pairs(pad, x, &mut keys);
+        for k in keys {
+            let (a, b) = ((k >> 32) as usize, (k & u64::from(u32::MAX)) as usize);
+            // (The same operations as the test that found the pair.)
+            let (dx, dy) = (x[2 * a] - x[2 * b], x[2 * a + 1] - x[2 * b + 1]);
+            let s = (self.radii[a] + pad) + self.radii[b];
+            visit(a, b, dx, dy, dx * dx + dy * dy, s);
+        }
+    }
+
+    /// The pairs `i < j` with `r2 < s^2`, `s = (R_i + pad) + R_j`, as keys `i 2^32 + j` in
+    /// increasing order into `keys`. Cells of side at least `2 max R + pad`, so such pairs sit in
+    /// the same or adjacent cells. Disks outside the box are clamped into the border cells, which
+    /// keeps the search exact (clamping never separates two cells by more than one).
+    fn cell_pairs(&self, pad: f64, x: &[f64], keys: &mut Vec<u64>) {
+        let n = self.radii.len();
+        let grid = self.cell_grid(pad);
+        let CellGrid { ncx, ncy, .. } = grid;
+        // `as usize` is exact: the index is a whole number in `[0, cells - 1]`.
         let cell_of = |i: usize| -> usize {
-            // `as usize` saturates: negative and NaN go to 0, huge values to the last cell.
-            let cx = ((x[2 * i] / wx).floor().max(0.0) as usize).min(ncx - 1);
-            let cy = ((x[2 * i + 1] / wy).floor().max(0.0) as usize).min(ncy - 1);
-            cy * ncx + cx
+            let (cx, cy) = (grid.index(x[2 * i], 0), grid.index(x[2 * i + 1], 1));
+            cy as usize * ncx + cx as usize
         };
         // Counting sort of disks by cell: `start[c]..start[c+1]` indexes `order`.
         let mut start = vec![0usize; ncx * ncy + 1];
@@ -411,14 +476,14 @@ impl HertzDisks {
             order[fill[c]] = i;
             fill[c] += 1;
         }
+        keys.clear();
         let mut pair = |i: usize, j: usize| {
             let (a, b) = if i < j { (i, j) } else { (j, i) };
             let dx = x[2 * a] - x[2 * b];
             let dy = x[2 * a + 1] - x[2 * b + 1];
-            let s = self.radii[a] + self.radii[b];
-            let r2 = dx * dx + dy * dy;
-            if r2 < s * s {
-                visit(a, b, dx, dy, r2, s);
+            let s = (self.radii[a] + pad) + self.radii[b];
+            if dx * dx + dy * dy < s * s {
+                keys.push(((a as u64) << 32) | b as u64);
             }
         };
         for cy in 0..ncy {
@@ -446,6 +511,8 @@ impl HertzDisks {
                 }
             }
         }
+        // (Each pair is found once.)
+        keys.sort_unstable();
     }
 
     /// Calls `visit(i, axis, sign, w)` for every wall contact: `w > 0` is the overlap, `axis` 0
@@ -607,8 +674,8 @@ impl Landscape for HertzDisks {
         self.energy_gradient_with(Kernel::preferred(), x, grad).0
     }
 
-    /// With the AVX2 kernel ([`Kernel::preferred`]) below the cell list's size, the pair scan is
-    /// replaced by the list's candidates; otherwise [`Landscape::energy_gradient`].
+    /// With the AVX2 kernel ([`Kernel::preferred`]), the pair search (all pairs, or the cell
+    /// list) is replaced by the list's candidates; otherwise [`Landscape::energy_gradient`].
     fn energy_gradient_listed(&self, x: &[f64], grad: &mut [f64], list: &mut PairList) -> f64 {
         #[cfg(target_arch = "x86_64")]
         if Kernel::preferred() == Kernel::Avx2 {

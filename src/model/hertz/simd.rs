@@ -14,7 +14,7 @@
 //! [`PairList`]'s, see [`group_terms`]) and the calls into the `#[target_feature(enable = "avx2")]`
 //! functions from [`evaluate`], after detecting AVX2.
 
-use super::{poison, HertzDisks, PairList, CELL_LIST_MIN_DISKS, COINCIDENT};
+use super::{poison, CellGrid, HertzDisks, PairList, CELL_LIST_MIN_DISKS, COINCIDENT};
 use std::arch::x86_64::*;
 
 /// Radii and finite coordinates (in magnitude) that the single-precision pair test handles, see
@@ -609,19 +609,44 @@ struct Scratch {
     xs: Vec<f32>,
     ys: Vec<f32>,
     rs: Vec<f32>,
-    /// By cell, see [`cell_info`].
-    info: Vec<[i32; 8]>,
-    /// Candidate pairs: the positions, the order key; the disks, energy terms and forces.
+    /// By cell, see [`CellInfo`].
+    info: Vec<CellInfo>,
+    /// Candidate pairs: the positions; the disks, energy terms and forces.
     cp: Vec<u32>,
     cq: Vec<u32>,
-    key: Vec<u32>,
     ca: Vec<u32>,
     cb: Vec<u32>,
     e: Vec<f64>,
     f: Vec<f64>,
-    /// Counting sort of the keys.
+    /// The counting sorts: counts, the candidates by `b`, then by `(a, b)`.
     counts: Vec<u32>,
+    by_b: Vec<u32>,
     perm: Vec<u32>,
+}
+
+/// Writes the items of `order` (indices into `keys`, each key below `range`) into `out`, stably
+/// sorted by key (`counts` is scratch).
+fn counting_sort(
+    keys: &[u32],
+    order: impl Iterator<Item = u32> + Clone,
+    range: usize,
+    counts: &mut Vec<u32>,
+    out: &mut [u32],
+) {
+    filled(counts, range + 1, 0);
+    for t in order.clone() {
+        counts[keys[t as usize] as usize + 1] += 1;
+    }
+    let mut total = 0;
+    for v in counts.iter_mut() {
+        total += *v;
+        *v = total;
+    }
+    for t in order {
+        let slot = &mut counts[keys[t as usize] as usize];
+        out[*slot as usize] = t;
+        *slot += 1;
+    }
 }
 
 thread_local! {
@@ -641,36 +666,20 @@ fn filled<T: Copy>(v: &mut Vec<T>, len: usize, fill: T) {
     v.resize(len, fill);
 }
 
-/// What the search of a disk in cell `c` needs: `[a_end, b_lo, b_hi, self_end - 1, n_lo - 1,
-/// ne_lo - 1, 5 c, 5 c + 2]`, where `p + 1..a_end` are the positions after it in its own cell
-/// and the east cell (the east cell starts at `self_end`), `b_lo..b_hi` those of the three cells
-/// above (the north cell starts at `n_lo`, the north-east at `ne_lo`). Pairs are keyed `5 c +
-/// block`, blocks 0 own, 1 east, 2 north-west, 3 north, 4 north-east: the scalar order.
-fn cell_info(c: usize, self_end: u32, a_end: u32, b_lo: u32, b_hi: u32, n_lo: u32, ne_lo: u32) -> [i32; 8] {
-    let k = 5 * c as i32;
-    [
-        a_end as i32,
-        b_lo as i32,
-        b_hi as i32,
-        self_end as i32 - 1,
-        n_lo as i32 - 1,
-        ne_lo as i32 - 1,
-        k,
-        k + 2,
-    ]
-}
+/// What the search of a disk in cell `c` needs: `[a_end, b_lo, b_hi]`, where `p + 1..a_end` are
+/// the positions after it in its own cell and the east cell, `b_lo..b_hi` those of the three
+/// cells above (contiguous in cell order).
+type CellInfo = [u32; 3];
 
 /// Pair and wall sums (without the factors) of the cell-list search (`n >= CELL_LIST_MIN_DISKS`),
 /// with `GRAD` the gradient added to `grad` (zero on entry), the pairs summed in the order of
-/// [`HertzDisks::for_each_overlap_cells`]: by cell (row-major), then by block (within the cell,
-/// then with the east, north-west, north and north-east cells), then by the first and the
-/// second disk's place in their cells.
+/// [`HertzDisks::for_each_pair_cells`], `i < j` lexicographic.
 ///
-/// The search runs disk by disk instead (in cell order), over two ranges of positions: its own
-/// cell after it followed by the east cell, and the three cells above (contiguous in cell
-/// order), 8 positions at a time in single precision (see [`f32_margin`]). Each candidate is
-/// keyed by its cell and block; the candidates' terms are computed in the order found and summed
-/// in the order of a stable counting sort by key, which is the scalar order.
+/// The search runs disk by disk (in cell order), over two ranges of positions: its own cell
+/// after it followed by the east cell, and the three cells above (contiguous in cell order), 8
+/// positions at a time in single precision (see [`f32_margin`]). The candidates' terms are
+/// computed in the order found and summed in the order of two counting sorts, by the second
+/// disk and then (stable) by the first.
 #[target_feature(enable = "avx2")]
 fn cells<const GRAD: bool>(
     d: &HertzDisks,
@@ -680,20 +689,18 @@ fn cells<const GRAD: bool>(
 ) -> Option<(f64, f64)> {
     let (radii, n) = (&d.radii[..], d.radii.len());
     // The scalar code's cells.
-    let cell = 2.0 * d.max_radius;
-    let ncx = ((d.lx / cell).floor() as usize).max(1);
-    let ncy = ((d.ly / cell).floor() as usize).max(1);
+    let grid = d.cell_grid(0.0);
+    let CellGrid { ncx, ncy, wx, wy } = grid;
     // Far more cells than disks (tiny disks in a big box), or a huge system: the scalar code.
     if ncx.saturating_mul(ncy) > 4 * n + 1024 || n >= 1 << 24 {
         return None;
     }
     let eps = f32_margin(x)?;
     let ncells = ncx * ncy;
-    // (Positions, cells and keys `5 c + block` then fit in i32 lanes.)
+    // (Positions and cells then fit in i32 lanes.)
     assert!(x.len() == 2 * n && (!GRAD || grad.len() == 2 * n) && ncells < 1 << 27);
     // Each disk's cell, as the scalar code: min(max(floor(q / w), 0), cells - 1) (`max` with a
-    // NaN first operand gives the second, 0, as the scalar code's saturating cast).
-    let (wx, wy) = (d.lx / ncx as f64, d.ly / ncy as f64);
+    // NaN first operand gives the second, 0, as `f64::max` does).
     filled(&mut s.cell, n, 0);
     {
         let w = _mm256_setr_pd(wx, wy, wx, wy);
@@ -714,9 +721,8 @@ fn cells<const GRAD: bool>(
             i += 2;
         }
         if i < n {
-            let cx = ((x[2 * i] / wx).floor().max(0.0) as usize).min(ncx - 1);
-            let cy = ((x[2 * i + 1] / wy).floor().max(0.0) as usize).min(ncy - 1);
-            s.cell[i] = (cy * ncx + cx) as u32;
+            let (cx, cy) = (grid.index(x[2 * i], 0), grid.index(x[2 * i + 1], 1));
+            s.cell[i] = (cy as usize * ncx + cx as usize) as u32;
         }
     }
     // Stable counting sort of the disks by cell, and their data in that order (padded with 8
@@ -759,7 +765,7 @@ fn cells<const GRAD: bool>(
             rs[p] = inflate(radii[i], eps);
         }
     }
-    filled(&mut s.info, ncells, [0; 8]);
+    filled(&mut s.info, ncells, [0; 3]);
     // An upper bound on the candidates.
     let mut most = 16;
     for cy in 0..ncy {
@@ -768,18 +774,18 @@ fn cells<const GRAD: bool>(
             let st = &s.start;
             let self_end = st[c + 1];
             let a_end = if cx + 1 < ncx { st[c + 2] } else { st[c + 1] };
-            let (b_lo, b_hi, n_lo, ne_lo) = if cy + 1 < ncy {
+            let (b_lo, b_hi) = if cy + 1 < ncy {
                 let lo = if cx > 0 { st[c + ncx - 1] } else { st[c + ncx] };
                 let hi = if cx + 1 < ncx {
                     st[c + ncx + 2]
                 } else {
                     st[c + ncx + 1]
                 };
-                (lo, hi, st[c + ncx], st[c + ncx + 1])
+                (lo, hi)
             } else {
-                (n as u32, n as u32, 0, 0)
+                (n as u32, n as u32)
             };
-            s.info[c] = cell_info(c, self_end, a_end, b_lo, b_hi, n_lo, ne_lo);
+            s.info[c] = [a_end, b_lo, b_hi];
             let here = (self_end - st[c]) as usize;
             most += here * ((a_end - st[c]) as usize + (b_hi - b_lo) as usize);
         }
@@ -789,7 +795,7 @@ fn cells<const GRAD: bool>(
     if most > 64 * n + 4096 {
         return None;
     }
-    for v in [&mut s.cp, &mut s.cq, &mut s.key] {
+    for v in [&mut s.cp, &mut s.cq] {
         at_least(v, most + 8, 0);
     }
     // The search (on slices of fixed lengths, so that the compiler keeps their bounds in
@@ -800,7 +806,7 @@ fn cells<const GRAD: bool>(
         let (xs, ys, rs) = (&s.xs[..len], &s.ys[..len], &s.rs[..len]);
         let (pcell, info) = (&s.pcell[..n], &s.info[..ncells]);
         let cap = most + 8;
-        let (cp, cq, ck) = (&mut s.cp[..cap], &mut s.cq[..cap], &mut s.key[..cap]);
+        let (cp, cq) = (&mut s.cp[..cap], &mut s.cq[..cap]);
         let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
         for p in 0..n {
             let inf = &info[pcell[p] as usize];
@@ -811,15 +817,9 @@ fn cells<const GRAD: bool>(
                 _mm256_set1_ps(rs[p]),
             );
             let pv = _mm256_set1_epi32(p as i32);
-            let (self_last, n_last, ne_last) = (
-                _mm256_set1_epi32(inf[3]),
-                _mm256_set1_epi32(inf[4]),
-                _mm256_set1_epi32(inf[5]),
-            );
-            let (key0, key_up) = (_mm256_set1_epi32(inf[6]), _mm256_set1_epi32(inf[7]));
-            // One chunk of 8 positions from q0 (those before `end` count): test, key, append.
+            // One chunk of 8 positions from q0 (those before `end` count): test, append.
             macro_rules! chunk8 {
-                ($q0:expr, $end:expr, $upper:expr) => {{
+                ($q0:expr, $end:expr) => {{
                     let (q0, end): (usize, usize) = ($q0, $end);
                     let dx = _mm256_sub_ps(xi, load8f(xs, q0));
                     let dy = _mm256_sub_ps(yi, load8f(ys, q0));
@@ -829,17 +829,8 @@ fn cells<const GRAD: bool>(
                     let q = _mm256_add_epi32(_mm256_set1_epi32(q0 as i32), lanes);
                     let inside = _mm256_cmpgt_epi32(_mm256_set1_epi32(end as i32), q);
                     let m = _mm256_movemask_ps(_mm256_and_ps(hit, _mm256_castsi256_ps(inside))) as usize;
-                    // Block within the row: +1 past the own cell (east), past the north-west
-                    // cell (north) and past the north cell (north-east).
-                    let key = if $upper {
-                        let k = _mm256_sub_epi32(key_up, _mm256_cmpgt_epi32(q, n_last));
-                        _mm256_sub_epi32(k, _mm256_cmpgt_epi32(q, ne_last))
-                    } else {
-                        _mm256_sub_epi32(key0, _mm256_cmpgt_epi32(q, self_last))
-                    };
                     let perm = load8i(&COMPRESS8X32[m], 0);
                     store8i(cq, count, _mm256_permutevar8x32_epi32(q, perm));
-                    store8i(ck, count, _mm256_permutevar8x32_epi32(key, perm));
                     store8i(cp, count, pv);
                     count += POPCOUNT8[m] as usize;
                 }};
@@ -848,7 +839,7 @@ fn cells<const GRAD: bool>(
             // crowded cells.
             let mut q0 = p + 1;
             loop {
-                chunk8!(q0, a_end, false);
+                chunk8!(q0, a_end);
                 q0 += 8;
                 if q0 >= a_end {
                     break;
@@ -856,7 +847,7 @@ fn cells<const GRAD: bool>(
             }
             let mut q0 = b_lo;
             loop {
-                chunk8!(q0, b_hi, true);
+                chunk8!(q0, b_hi);
                 q0 += 8;
                 if q0 >= b_hi {
                     break;
@@ -889,22 +880,18 @@ fn cells<const GRAD: bool>(
             t += 4;
         }
     }
-    // Stable counting sort of the candidates by key, then the sums in that order.
-    filled(&mut s.counts, 5 * ncells + 1, 0);
-    for &k in &s.key[..count] {
-        s.counts[k as usize + 1] += 1;
-    }
-    let mut total = 0;
-    for v in s.counts.iter_mut() {
-        total += *v;
-        *v = total;
-    }
+    // The candidates in `(a, b)` order (each pair is found once): a counting sort by `b`, then a
+    // stable one by `a`. Then the sums in that order.
+    filled(&mut s.by_b, count, 0);
+    counting_sort(&s.cb[..count], 0..count as u32, n, &mut s.counts, &mut s.by_b);
     filled(&mut s.perm, count, 0);
-    for (t, &k) in s.key[..count].iter().enumerate() {
-        let slot = &mut s.counts[k as usize];
-        s.perm[*slot as usize] = t as u32;
-        *slot += 1;
-    }
+    counting_sort(
+        &s.ca[..count],
+        s.by_b.iter().copied(),
+        n,
+        &mut s.counts,
+        &mut s.perm,
+    );
     let mut pair = 0.0;
     for &u in &s.perm {
         let u = u as usize;
@@ -920,9 +907,9 @@ fn cells<const GRAD: bool>(
 }
 
 /// Energy and gradient as [`evaluate`]`::<true>` computes them, from the candidate pairs of
-/// `list` (rebuilt first when `x` has left its reach, see [`PairList`]), or `None` for the cell
-/// list's systems, for radii the kernel does not take, and where a rebuild is due at coordinates
-/// that [`evaluate`] hands back. (A list built at coordinates up to `2^20` in magnitude serves
+/// `list` (rebuilt first when `x` has left its reach, see [`PairList`]), or `None` for radii
+/// the kernel does not take, and where a rebuild is due at coordinates that [`evaluate`] hands
+/// back. (A list built at coordinates up to `2^20` in magnitude serves
 /// points up to its reach beyond, which [`evaluate`] would hand back: the f64 test and sums need
 /// no such bound, only the single-precision scan does.)
 ///
@@ -937,7 +924,7 @@ pub(super) fn evaluate_listed(
     list: &mut PairList,
 ) -> Option<f64> {
     let n = d.radii.len();
-    if n >= CELL_LIST_MIN_DISKS || !takes(d, x, grad.len()) {
+    if !takes(d, x, grad.len()) {
         return None;
     }
     grad.fill(0.0);
