@@ -464,6 +464,19 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
     // built at, crowded or not; it serves only points near finite ones.)
     let built = lists_used() && x.iter().all(|v| v.is_nan() || v.abs() <= 1048576.0);
     prop_assert_eq!(list.rebuilds(), u64::from(built), "the list was (not) built");
+    if built {
+        // The candidates are the pairs within the skin, whichever search found them.
+        let skin = r.max_radius / 8.0;
+        let within = (0..d.n())
+            .flat_map(|i| (i + 1..d.n()).map(move |j| (i, j)))
+            .filter(|&(i, j)| {
+                let (dx, dy) = (x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]);
+                let s = (r.radii[i] + skin) + r.radii[j];
+                dx * dx + dy * dy < s * s
+            })
+            .count();
+        prop_assert_eq!(list.candidates(), within, "the list's candidates");
+    }
     if built && x.iter().all(|v| v.is_finite()) {
         let mut state = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
         for _ in 0..4 {
@@ -571,7 +584,7 @@ fn bit_identical_degenerate() {
 
 /// Other systems: polydisperse radii in a rectangular box with kappa != 1 (all-pairs and cell
 /// list), one and two disks, and disks so small that the cell list would have far more cells
-/// than disks (which the AVX2 kernel hands back).
+/// than disks (coarsened to at most `4 N + 1024`; the AVX2 kernel handed these back before).
 #[test]
 fn bit_identical_other_systems() {
     let mut rng = ChaCha8Rng::seed_from_u64(99);
@@ -584,17 +597,49 @@ fn bit_identical_other_systems() {
         let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.04..0.16)).collect();
         systems.push(HertzDisks::new(radii, lx, ly, kappa).unwrap());
     }
-    for (k, d) in systems.iter().enumerate() {
+    for d in &systems {
         for style in 0..8 {
             for extras in [0, 1, 2, 4, 8, 3] {
                 for seed in 0..4 {
                     let x = configuration(d, style, extras, seed);
-                    let avx2 = k != 2 && takes(d, &x, spread(style));
+                    let avx2 = takes(d, &x, spread(style));
                     check(d, &x, d.n() <= 40 && seed == 0, avx2).unwrap();
                 }
             }
         }
     }
+}
+
+/// Tiny disks in a huge box: a cell grid of the disks' size would have 10^12 cells. Every
+/// kernel evaluates (on coarser cells), to the same bits, and the energy is that of the pairs
+/// and walls summed directly.
+#[test]
+fn huge_sparse_box_evaluates() {
+    let n = 100;
+    let d = HertzDisks::new(vec![1e-4; n], 100.0, 100.0, 1.0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    // Pairs of disks overlapping by 1e-5, scattered; disk 0 also into the left wall by 2e-5.
+    let mut x = vec![0.0; 2 * n];
+    for p in 0..n / 2 {
+        let (cx, cy) = (rng.gen_range(1.0..99.0), rng.gen_range(1.0..99.0));
+        let cx = if p == 0 { 0.8e-4 } else { cx };
+        x[4 * p..4 * p + 4].copy_from_slice(&[cx, cy, cx + 1.9e-4, cy]);
+    }
+    let dim = 2 * n;
+    let (mut g1, mut g2, mut g3) = (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
+    let (e1, _) = d.energy_gradient_with(Kernel::Scalar, &x, &mut g1);
+    let (e2, ran) = d.energy_gradient_with(Kernel::Avx2, &x, &mut g2);
+    let e3 = d.energy_gradient_listed(&x, &mut g3, &mut PairList::new());
+    if avx2() {
+        assert_eq!(ran, Kernel::Avx2, "the AVX2 kernel takes the coarsened grid");
+    }
+    assert_eq!((e1.to_bits(), bits(&g1)), (e2.to_bits(), bits(&g2)));
+    assert_eq!((e1.to_bits(), bits(&g1)), (e3.to_bits(), bits(&g3)));
+    // (4/9) delta^(9/4) per pair and (1/2) w^2 for the wall (kappa 1); the coordinates near 50
+    // carry the distances to about 1e-10 of themselves.
+    let delta: f64 = 2e-4 - 1.9e-4;
+    let expected = (n / 2) as f64 * 4.0 / 9.0 * delta.powf(2.25) + 0.5 * 2e-5_f64.powi(2);
+    assert!((e1 - expected).abs() < 1e-6 * expected, "{e1} against {expected}");
 }
 
 /// Whether `energy_gradient_listed` uses its list here (the AVX2 kernel runs and is preferred).

@@ -1718,6 +1718,13 @@ fn refuses_bad_job_files() {
             vec!["field `params.method`", "differs from the job's `method`"],
         ),
         (
+            // A cell grid of the disks' size would have 10^12 cells: this aborted for want of
+            // memory before session 17 coarsened the grid.
+            "tiny disks in a huge box, never jammed",
+            with(&|v| v["system"] = json!({"radii": vec![1e-4; 100], "box": [100.0, 100.0]})),
+            vec!["no jammed minimum from random seeds"],
+        ),
+        (
             "unknown param",
             with(&|v| v["params"] = json!({"climb": {"speed": 1}})),
             vec!["field `params.climb.speed`", "unknown field"],

@@ -22,8 +22,8 @@ const COINCIDENT: f64 = 1e-150;
 /// each: 537 MB at 4096 disks, 12.8 GB at 20,000), and 4096 disks is already hours per minimum.
 pub const MAX_DISKS: usize = 4096;
 
-/// Above this many disks the pair search uses a cell list (cost linear in N); below it the plain
-/// all-pairs loop is faster.
+/// From this many disks on the pair search uses a cell list (cost linear in N); below it the
+/// plain all-pairs loop is faster.
 const CELL_LIST_MIN_DISKS: usize = 96;
 
 /// The contacts of a configuration.
@@ -234,7 +234,7 @@ pub struct HertzDisks {
 /// bit: the same IEEE operations, 4 pairs at a time, summed in the same order. The scalar code is
 /// its definition, and runs wherever the AVX2 kernel does not: without AVX2, and for inputs it
 /// hands back (radii outside `[2^-30, 2^20]`, a coordinate infinite or beyond `2^20` in
-/// magnitude, a cell list with far more cells than disks or with crowded cells).
+/// magnitude, a cell list with crowded cells).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
     /// The scalar code, on every CPU.
@@ -415,11 +415,22 @@ impl HertzDisks {
         }
     }
 
-    /// The cell list's grid: cells of side at least `2 max R + pad`, `ncx` by `ncy` of them.
+    /// The cell list's grid: cells of side at least `2 max R + pad`, `ncx` by `ncy` of them, at
+    /// most `4 N + 1024` (tiny disks in a big box would otherwise ask for billions of cells, and
+    /// memory for them). Coarser cells keep the search exact; the sums do not depend on the grid.
     fn cell_grid(&self, pad: f64) -> CellGrid {
         let cell = 2.0 * self.max_radius + pad;
-        let ncx = ((self.lx / cell).floor() as usize).max(1);
-        let ncy = ((self.ly / cell).floor() as usize).max(1);
+        let most = 4 * self.radii.len() + 1024;
+        // (`as usize` saturates.)
+        let mut ncx = ((self.lx / cell).floor() as usize).clamp(1, most);
+        let mut ncy = ((self.ly / cell).floor() as usize).clamp(1, most);
+        while ncx * ncy > most {
+            if ncx >= ncy {
+                ncx = ncx.div_ceil(2);
+            } else {
+                ncy = ncy.div_ceil(2);
+            }
+        }
         CellGrid {
             ncx,
             ncy,

@@ -691,8 +691,8 @@ fn cells<const GRAD: bool>(
     // The scalar code's cells.
     let grid = d.cell_grid(0.0);
     let CellGrid { ncx, ncy, wx, wy } = grid;
-    // Far more cells than disks (tiny disks in a big box), or a huge system: the scalar code.
-    if ncx.saturating_mul(ncy) > 4 * n + 1024 || n >= 1 << 24 {
+    // A huge system: the scalar code. (At most `4 n + 1024` cells, see `cell_grid`.)
+    if n >= 1 << 24 {
         return None;
     }
     let eps = f32_margin(x)?;
@@ -909,14 +909,16 @@ fn cells<const GRAD: bool>(
 /// Energy and gradient as [`evaluate`]`::<true>` computes them, from the candidate pairs of
 /// `list` (rebuilt first when `x` has left its reach, see [`PairList`]), or `None` for radii
 /// the kernel does not take, and where a rebuild is due at coordinates that [`evaluate`] hands
-/// back. (A list built at coordinates up to `2^20` in magnitude serves
-/// points up to its reach beyond, which [`evaluate`] would hand back: the f64 test and sums need
-/// no such bound, only the single-precision scan does.)
+/// back. (A list built at coordinates up to `2^20` in magnitude serves points up to its reach
+/// beyond, which [`evaluate`] would hand back: the f64 test and sums need no such bound, only the
+/// single-precision scan does. From the cell list's size on, it also serves the crowded or sparse
+/// cells that [`cells`] hands back: the list's search is the scalar one.)
 ///
-/// The scan of [`pair_search`] is the cost the list saves: at the paper's 19 disks, 171 pairs
-/// tested for about 30 candidates. The candidates go through [`drain`], which tests each in f64
-/// again (a candidate that does not overlap adds `+0`) and sums in list order, the scalar code's
-/// order: the results are the same to the bit.
+/// The search is the cost the list saves: at the paper's 19 disks, the 171 pairs that
+/// [`pair_search`] tests for about 30 candidates; from 96 disks on, the cells, scan and sorts of
+/// [`cells`]. The candidates go through [`drain_listed`], which tests each in f64 again (a
+/// candidate that does not overlap adds `+0`) and sums in list order, the scalar code's order
+/// (`i < j`): the results are the same to the bit.
 pub(super) fn evaluate_listed(
     d: &HertzDisks,
     x: &[f64],
@@ -934,8 +936,8 @@ pub(super) fn evaluate_listed(
     Some(total(d, pair, wall, x))
 }
 
-/// Pair and wall sums (see [`all_pairs`]) from the list's candidates, `None` for coordinates
-/// that [`f32_margin`] rejects (as [`all_pairs`] does).
+/// Pair and wall sums (see [`all_pairs`] and [`cells`]) from the list's candidates, `None` for
+/// coordinates that [`f32_margin`] rejects (as both do) where the list must be rebuilt.
 #[target_feature(enable = "avx2")]
 fn listed(d: &HertzDisks, x: &[f64], grad: &mut [f64], list: &mut PairList) -> Option<(f64, f64)> {
     // A list is built only at coordinates that `f32_margin` accepts (finite or NaN, at most
