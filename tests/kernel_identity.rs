@@ -499,6 +499,17 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
         prop_assert_eq!(list.rebuilds(), 1, "a point within reach rebuilt the list");
     }
     prop_assert_eq!(d.contacts(x).pairs, r.pairs(x));
+    // The cell list misses no overlap: the overlapping pairs by the all-pairs test, whatever the
+    // size (independent of the reference's own cell list).
+    let overlapping: Vec<(usize, usize)> = (0..d.n())
+        .flat_map(|i| (i + 1..d.n()).map(move |j| (i, j)))
+        .filter(|&(i, j)| {
+            let (dx, dy) = (x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]);
+            let s = r.radii[i] + r.radii[j];
+            dx * dx + dy * dy < s * s
+        })
+        .collect();
+    prop_assert_eq!(r.pairs(x), overlapping, "the cell list's overlaps");
     if with_hessian {
         let h = d.hessian(x);
         let h_ref = r.hessian(x);
