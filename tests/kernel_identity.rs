@@ -466,15 +466,7 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
     prop_assert_eq!(list.rebuilds(), u64::from(built), "the list was (not) built");
     if built {
         // The candidates are the pairs within the skin, whichever search found them.
-        let skin = r.max_radius / 8.0;
-        let within = (0..d.n())
-            .flat_map(|i| (i + 1..d.n()).map(move |j| (i, j)))
-            .filter(|&(i, j)| {
-                let (dx, dy) = (x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]);
-                let s = (r.radii[i] + skin) + r.radii[j];
-                dx * dx + dy * dy < s * s
-            })
-            .count();
+        let within = pairs_within(&r, x, r.max_radius / 8.0).len();
         prop_assert_eq!(list.candidates(), within, "the list's candidates");
     }
     if built && x.iter().all(|v| v.is_finite()) {
@@ -501,15 +493,7 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
     prop_assert_eq!(d.contacts(x).pairs, r.pairs(x));
     // The cell list misses no overlap: the overlapping pairs by the all-pairs test, whatever the
     // size (independent of the reference's own cell list).
-    let overlapping: Vec<(usize, usize)> = (0..d.n())
-        .flat_map(|i| (i + 1..d.n()).map(move |j| (i, j)))
-        .filter(|&(i, j)| {
-            let (dx, dy) = (x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]);
-            let s = r.radii[i] + r.radii[j];
-            dx * dx + dy * dy < s * s
-        })
-        .collect();
-    prop_assert_eq!(r.pairs(x), overlapping, "the cell list's overlaps");
+    prop_assert_eq!(r.pairs(x), pairs_within(&r, x, 0.0), "the cell list's overlaps");
     if with_hessian {
         let h = d.hessian(x);
         let h_ref = r.hessian(x);
@@ -520,6 +504,20 @@ fn check(d: &HertzDisks, x: &[f64], with_hessian: bool, avx2: bool) -> Result<()
         prop_assert_eq!(bits(&h_rows), bits(&h_ref), "hessian differs");
     }
     Ok(())
+}
+
+/// The pairs `i < j` closer than `(R_i + pad) + R_j` (`pad = 0` adds exactly nothing) by the
+/// plain all-pairs test.
+fn pairs_within(r: &reference::Sys<'_>, x: &[f64], pad: f64) -> Vec<(usize, usize)> {
+    let n = r.radii.len();
+    (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| {
+            let (dx, dy) = (x[2 * i] - x[2 * j], x[2 * i + 1] - x[2 * j + 1]);
+            let s = (r.radii[i] + pad) + r.radii[j];
+            dx * dx + dy * dy < s * s
+        })
+        .collect()
 }
 
 /// Styles of `configuration` that spread the disks over the box.

@@ -110,9 +110,12 @@ impl PairList {
                 offsets.push([2 * i as u32, 2 * j as u32])
             });
         } else {
-            // (Keys `i 2^32 + j`; `as u32` keeps `j`.)
             d.cell_pairs(skin, x, &mut self.keys);
-            let offsets = self.keys.iter().map(|&k| [2 * (k >> 32) as u32, 2 * k as u32]);
+            let offsets = self
+                .keys
+                .iter()
+                .map(|&k| key_pair(k))
+                .map(|(i, j)| [2 * i as u32, 2 * j as u32]);
             self.offsets.extend(offsets);
         }
         self.count = self.offsets.len();
@@ -154,6 +157,11 @@ fn for_each_pair_within(
             }
         }
     }
+}
+
+/// The pair `(i, j)` of a key `i 2^32 + j` of [`HertzDisks::cell_pairs`].
+fn key_pair(key: u64) -> (usize, usize) {
+    ((key >> 32) as usize, (key & u64::from(u32::MAX)) as usize)
 }
 
 /// The cells of [`HertzDisks::for_each_pair_cells`]: `ncx` by `ncy`, of sides `wx` and `wy`.
@@ -451,7 +459,7 @@ impl HertzDisks {
         let mut keys = Vec::new();
         self.cell_pairs(pad, x, &mut keys);
         for k in keys {
-            let (a, b) = ((k >> 32) as usize, (k & u64::from(u32::MAX)) as usize);
+            let (a, b) = key_pair(k);
             // (The same operations as the test that found the pair.)
             let (dx, dy) = (x[2 * a] - x[2 * b], x[2 * a + 1] - x[2 * b + 1]);
             let s = (self.radii[a] + pad) + self.radii[b];
