@@ -18,7 +18,9 @@
 //! energy (to compare two parameter sets string by string); `HYDRA_TUNE_TRACE=m:k` follows
 //! string k of the m-th minimum every 20 iterations (energy, max force, the lowest eigenvalues,
 //! the overlap of the lowest mode with the tangent, and what a P-RFO refinement from there
-//! reaches).
+//! reaches). The file `HYDRA_TUNE_SAVE` writes also holds how many strings reached each saddle, and
+//! a run against it prints the re-found by that count (1, 2, 3 or more of the reference's
+//! strings): the saddles one or two strings reach are where sampling alone decides.
 
 #[path = "../benches/common/mod.rs"]
 #[allow(dead_code)] // (uses the minima, not the reference descent)
@@ -43,6 +45,18 @@ fn env(name: &str, default: usize) -> usize {
 }
 
 type Saddles = Vec<Vec<(Vec<f64>, Vec<bool>)>>;
+
+/// What `HYDRA_TUNE_SAVE` writes: the unique saddles of each minimum and how many strings
+/// reached each. (A file of the bare saddles, as written before the counts, still reads.)
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+enum Reference {
+    Counted {
+        saddles: Saddles,
+        strings: Vec<Vec<usize>>,
+    },
+    Bare(Saddles),
+}
 
 fn main() {
     let disks = HertzDisks::paper();
@@ -82,12 +96,14 @@ fn main() {
     let mut iters: BTreeMap<&str, Vec<u64>> = BTreeMap::new();
     let (mut evals, mut hessians, mut verified) = (0u64, 0u64, 0usize);
     let mut found: Saddles = Vec::new();
+    let mut reached: Vec<Vec<usize>> = Vec::new();
     for (m, start) in minima.iter().enumerate() {
         let attempts: Vec<StringAttempt> = StringSlot::all(run_seed, ids[m], strings)
             .into_par_iter()
             .map(|slot| run_string(&disks, start, &p, slot))
             .collect();
         let mut mine: Vec<(Vec<f64>, Vec<bool>)> = Vec::new();
+        let mut counts: Vec<usize> = Vec::new();
         for a in &attempts {
             if std::env::var("HYDRA_TUNE_LIST").is_ok() {
                 let rattler = start.jamming.rattlers[a.kick_disk];
@@ -113,12 +129,17 @@ fn main() {
             if let (Outcome::Saddle, Some(s)) = (a.outcome, &a.saddle) {
                 verified += 1;
                 let (r, _) = jamming::rattlers(&disks, &s.coords);
-                if !mine.iter().any(|(c, rc)| id.same(&s.coords, &r, c, rc)) {
-                    mine.push((s.coords.clone(), r));
+                match mine.iter().position(|(c, rc)| id.same(&s.coords, &r, c, rc)) {
+                    Some(i) => counts[i] += 1,
+                    None => {
+                        mine.push((s.coords.clone(), r));
+                        counts.push(1);
+                    }
                 }
             }
         }
         found.push(mine);
+        reached.push(counts);
     }
     let seconds = t0.elapsed().as_secs_f64();
     let unique: usize = found.iter().map(Vec::len).sum();
@@ -141,16 +162,28 @@ fn main() {
     }
     if let Ok(path) = std::env::var("HYDRA_TUNE_REF") {
         let text = std::fs::read_to_string(&path).expect("reference saddles");
-        let reference: Saddles = serde_json::from_str(&text).expect("reference json");
+        let (reference, their_counts) = match serde_json::from_str(&text).expect("reference json") {
+            Reference::Counted { saddles, strings } => (saddles, Some(strings)),
+            Reference::Bare(saddles) => (saddles, None),
+        };
         let (mut total, mut hit) = (0, 0);
         let mut missed = Vec::new();
+        // By how many of the reference's strings reached the saddle (1, 2, 3 or more): saddles,
+        // re-found.
+        let mut by_reach = [(0, 0); 3];
         for (m, (theirs, ours)) in reference.iter().zip(&found).enumerate() {
             for (i, (c, r)) in theirs.iter().enumerate() {
                 total += 1;
-                if ours.iter().any(|(oc, or)| id.same(oc, or, c, r)) {
+                let again = ours.iter().any(|(oc, or)| id.same(oc, or, c, r));
+                if again {
                     hit += 1;
                 } else {
                     missed.push(format!("{m}:{i}"));
+                }
+                if let Some(counts) = &their_counts {
+                    let bin = &mut by_reach[counts[m][i].clamp(1, 3) - 1];
+                    bin.0 += 1;
+                    bin.1 += usize::from(again);
                 }
             }
         }
@@ -158,6 +191,13 @@ fn main() {
             "  re-found {hit} of {total} reference saddles; missed {}",
             missed.join(" ")
         );
+        if their_counts.is_some() {
+            let [one, two, more] = by_reach;
+            println!(
+                "  re-found by the reference's strings per saddle: 1 string {} of {}, 2 strings {} of {}, 3 or more {} of {}",
+                one.1, one.0, two.1, two.0, more.1, more.0
+            );
+        }
         // Barrier distributions of the unique saddles: log10 (E_saddle - E_minimum).
         let barriers = |set: &Saddles| -> Vec<f64> {
             set.iter()
@@ -186,7 +226,11 @@ fn main() {
         );
     }
     if let Ok(path) = std::env::var("HYDRA_TUNE_SAVE") {
-        std::fs::write(&path, serde_json::to_string(&found).expect("json")).expect("save");
+        let saved = Reference::Counted {
+            saddles: found,
+            strings: reached,
+        };
+        std::fs::write(&path, serde_json::to_string(&saved).expect("json")).expect("save");
     }
 }
 
