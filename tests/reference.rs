@@ -668,9 +668,12 @@ fn all_reference_saddles_with_128_strings() {
 
 /// Fast mode's refinement may take 2 steps that raise |g| (`refine.uphill_steps`): from the
 /// reference minimum, 32 strings with and without them. With them the hand-off refinements that
-/// the monotone rule gave up on succeed, so the strings cost fewer Hessians and evaluations;
-/// every saddle is still refined to a max force below 1e-12 with index 1, and most strings end
-/// where they end without them.
+/// the monotone rule gave up on succeed, so the strings cost fewer Hessians; every saddle is
+/// still refined to a max force below 1e-12 with index 1, and most strings end where they end
+/// without them. Since the hand-off waits for a max force of 1e-5 (session 18) the strings climb
+/// closer before they hand off, and these 32 take 316 -> 203 Hessians but 2.7% more force
+/// evaluations (on the tuning minima of `examples/tune.rs`, 16 seeds, 5% fewer: 25.2M against
+/// 26.4M): the evaluations may grow by at most 5%.
 #[test]
 fn uphill_steps_rescue_hand_off_refinements() {
     let disks = HertzDisks::paper();
@@ -710,7 +713,7 @@ fn uphill_steps_rescue_hand_off_refinements() {
         hessians.0, hessians.1, evals.0, evals.1
     );
     assert!(hessians.1 < hessians.0, "Hessians {hessians:?}");
-    assert!(evals.1 < evals.0, "evaluations {evals:?}");
+    assert!((evals.1 as f64) < 1.05 * evals.0 as f64, "evaluations {evals:?}");
     assert!(same_end >= 28, "only {same_end} of 32 strings end alike");
     assert!(verified >= 24, "only {verified} of 32 strings verified");
 }

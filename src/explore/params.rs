@@ -70,7 +70,12 @@ impl MinimizeParams {
 pub struct HandOff {
     /// Test every this many iterations.
     pub every: u64,
-    /// Only when the climbing image's largest force component is below this.
+    /// Only when the climbing image's largest force component is below this. Fast mode's 1e-5
+    /// (1e-4 before session 18): from a climbing image at 1e-4, P-RFO reaches saddles that the
+    /// string itself would not (more unique saddles, with higher barriers than paper mode's); at
+    /// 1e-5 the barriers' distribution is closer to paper mode's and fewer Hessians are
+    /// computed, for about 10% more force evaluations and the same wall time (docs/performance.md,
+    /// session 18).
     pub max_force: f64,
     /// Eigenvalues below `-negative_tol` count as negative in the test. Fast mode's 3e-5: a
     /// contact that closes at the saddle gives a second negative mode that rises to 0 as the
@@ -211,8 +216,9 @@ impl SearchParams {
     /// The fast method: stratified kicks of non-rattlers; 16 images; an adaptive climbing step (at
     /// most 1.6 / lambda_max of the start's Hessian and 1.0, and no disk moving more than 1e-3 in
     /// one step); a cap of 5000
-    /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted), which may take 2
-    /// steps that raise |g|; single descents with a Newton polish.
+    /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted) once the
+    /// climbing image's max force is below 1e-5, a P-RFO which may take 2 steps that raise |g|;
+    /// single descents with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128
     /// strings against paper mode's saddles; the numbers are in the README): the adaptive step
     /// costs 4 times fewer evaluations per verified saddle than a fixed dt 0.2, reaches more
@@ -240,7 +246,7 @@ impl SearchParams {
             kicks: Kicks::Stratified,
             hand_off: Some(HandOff {
                 every: 20,
-                max_force: 1e-4,
+                max_force: 1e-5,
                 negative_tol: 3e-5,
                 min_overlap: 0.5,
                 max_move: 0.1,
