@@ -53,7 +53,7 @@ pub struct Contacts {
 /// A list remembers the radii it was built for and is rebuilt for other radii (the box and
 /// `kappa` do not enter it). From the cell list's size on, a rebuild finds the same pairs, in
 /// the same order, with the cell search (cells of side `2 max R + skin`, see
-/// [`HertzDisks::for_each_pair_cells`]). The AVX2 kernel uses the list; elsewhere it is ignored.
+/// [`HertzDisks::for_each_pair_padded`]). The AVX2 kernel uses the list; elsewhere it is ignored.
 #[derive(Debug, Clone, Default)]
 pub struct PairList {
     radii: Vec<f64>,
@@ -104,20 +104,10 @@ impl PairList {
         self.reference.extend_from_slice(x);
         self.reach = skin / 4.0;
         self.offsets.clear();
-        if n < CELL_LIST_MIN_DISKS {
-            let offsets = &mut self.offsets;
-            for_each_pair_within(&d.radii, skin, x, |i, j, _, _, _, _| {
-                offsets.push([2 * i as u32, 2 * j as u32])
-            });
-        } else {
-            d.cell_pairs(skin, x, &mut self.keys);
-            let offsets = self
-                .keys
-                .iter()
-                .map(|&k| key_pair(k))
-                .map(|(i, j)| [2 * i as u32, 2 * j as u32]);
-            self.offsets.extend(offsets);
-        }
+        let offsets = &mut self.offsets;
+        d.for_each_pair_padded(skin, x, &mut self.keys, |i, j, _, _, _, _| {
+            offsets.push([2 * i as u32, 2 * j as u32])
+        });
         self.count = self.offsets.len();
         // (An empty list needs no padding.)
         if let Some(&pad) = self.offsets.last() {
@@ -135,8 +125,7 @@ impl PairList {
 
 /// Calls `visit(i, j, dx, dy, r2, s)` for every pair `i < j` (lexicographic) closer than `s =
 /// (R_i + pad) + R_j` (with `dx = x_i - x_j`, `r2 = dx^2 + dy^2 < s^2`): the all-pairs search of
-/// [`HertzDisks::for_each_overlap`] (`pad = 0`, which adds exactly nothing) and of
-/// [`PairList`]'s rebuild (`pad` its skin).
+/// [`HertzDisks::for_each_pair_padded`].
 #[inline]
 fn for_each_pair_within(
     radii: &[f64],
@@ -164,7 +153,7 @@ fn key_pair(key: u64) -> (usize, usize) {
     ((key >> 32) as usize, (key & u64::from(u32::MAX)) as usize)
 }
 
-/// The cells of [`HertzDisks::for_each_pair_cells`]: `ncx` by `ncy`, of sides `wx` and `wy`.
+/// The cells of [`HertzDisks::cell_pairs`]: `ncx` by `ncy`, of sides `wx` and `wy`.
 #[derive(Debug, Clone, Copy)]
 struct CellGrid {
     ncx: usize,
@@ -416,11 +405,7 @@ impl HertzDisks {
     /// energy, gradient, Hessian and contacts.
     #[inline]
     fn for_each_overlap(&self, x: &[f64], visit: impl FnMut(usize, usize, f64, f64, f64, f64)) {
-        if self.radii.len() < CELL_LIST_MIN_DISKS {
-            for_each_pair_within(&self.radii, 0.0, x, visit);
-        } else {
-            self.for_each_pair_cells(0.0, x, visit);
-        }
+        self.for_each_pair_padded(0.0, x, &mut Vec::new(), visit);
     }
 
     /// The cell list's grid: cells of side at least `2 max R + pad`, `ncx` by `ncy` of them, at
@@ -447,18 +432,24 @@ impl HertzDisks {
         }
     }
 
-    /// Cell-list pair search, visiting the pairs closer than `s = (R_i + pad) + R_j` (`pad = 0`
-    /// adds exactly nothing; `pad > 0` is a [`PairList`]'s skin) in the all-pairs search's order,
-    /// `i < j` lexicographic, so that the sums do not depend on the search.
-    fn for_each_pair_cells(
+    /// The pair search of [`for_each_overlap`](Self::for_each_overlap) (`pad = 0`, which adds
+    /// exactly nothing) and of a [`PairList`]'s rebuild (`pad` its skin): `visit(i, j, dx, dy,
+    /// r2, s)` for the pairs closer than `s = (R_i + pad) + R_j`, in the all-pairs order `i < j`
+    /// lexicographic whichever search finds them (all pairs below [`CELL_LIST_MIN_DISKS`], the
+    /// cell list from there on, `keys` its scratch), so that the sums do not depend on the
+    /// search.
+    fn for_each_pair_padded(
         &self,
         pad: f64,
         x: &[f64],
+        keys: &mut Vec<u64>,
         mut visit: impl FnMut(usize, usize, f64, f64, f64, f64),
     ) {
-        let mut keys = Vec::new();
-        self.cell_pairs(pad, x, &mut keys);
-        for k in keys {
+        if self.radii.len() < CELL_LIST_MIN_DISKS {
+            return for_each_pair_within(&self.radii, pad, x, visit);
+        }
+        self.cell_pairs(pad, x, keys);
+        for &k in keys.iter() {
             let (a, b) = key_pair(k);
             // (The same operations as the test that found the pair.)
             let (dx, dy) = (x[2 * a] - x[2 * b], x[2 * a + 1] - x[2 * b + 1]);

@@ -673,7 +673,7 @@ type CellInfo = [u32; 3];
 
 /// Pair and wall sums (without the factors) of the cell-list search (`n >= CELL_LIST_MIN_DISKS`),
 /// with `GRAD` the gradient added to `grad` (zero on entry), the pairs summed in the order of
-/// [`HertzDisks::for_each_pair_cells`], `i < j` lexicographic.
+/// [`HertzDisks::for_each_pair_padded`], `i < j` lexicographic.
 ///
 /// The search runs disk by disk (in cell order), over two ranges of positions: its own cell
 /// after it followed by the east cell, and the three cells above (contiguous in cell order), 8
@@ -691,14 +691,11 @@ fn cells<const GRAD: bool>(
     // The scalar code's cells.
     let grid = d.cell_grid(0.0);
     let CellGrid { ncx, ncy, wx, wy } = grid;
-    // A huge system: the scalar code. (At most `4 n + 1024` cells, see `cell_grid`.)
-    if n >= 1 << 24 {
-        return None;
-    }
     let eps = f32_margin(x)?;
     let ncells = ncx * ncy;
-    // (Positions and cells then fit in i32 lanes.)
-    assert!(x.len() == 2 * n && (!GRAD || grad.len() == 2 * n) && ncells < 1 << 27);
+    // (At most `MAX_DISKS` disks and `4 n + 1024` cells, see `cell_grid`: positions and cells
+    // fit in i32 lanes.)
+    assert!(x.len() == 2 * n && (!GRAD || grad.len() == 2 * n) && n < 1 << 24 && ncells < 1 << 27);
     // Each disk's cell, as the scalar code: min(max(floor(q / w), 0), cells - 1) (`max` with a
     // NaN first operand gives the second, 0, as `f64::max` does).
     filled(&mut s.cell, n, 0);
