@@ -162,6 +162,8 @@ fn explore_loop(
         .build()
         .map_err(|e| RunError::Pool(opts.workers, e.to_string()))?;
     let params = job.params;
+    // One copy of the system for every string the pool runs ('static, as its tasks need).
+    let shared_disks = Arc::new(disks.clone());
     let strings = job.strings_per_minimum;
     let budget = job.explored_minima;
     let mut known_minima = store.known_minima()?;
@@ -219,7 +221,7 @@ fn explore_loop(
             let start = Arc::new(explore::characterise(disks, &coords));
             let (tx, rx) = mpsc::channel();
             for slot in explore::StringSlot::all(job.seed, id as u64, strings) {
-                let (tx, start, disks) = (tx.clone(), Arc::clone(&start), disks.clone());
+                let (tx, start, disks) = (tx.clone(), Arc::clone(&start), Arc::clone(&shared_disks));
                 pool.spawn(move || {
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                         explore::run_string(&disks, &start, &params, slot)
