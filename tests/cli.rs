@@ -1385,8 +1385,11 @@ fn regression_saddles_accepts_a_saddle_as_start() {
 /// saddle (one found here rises 44% at 0.01). The "near" descent then ended at another minimum
 /// (near_is_start false, so the recorded edge start -> far was not an edge of the landscape), and
 /// the reported path rose above the saddle. Now the push shrinks until it goes downhill. Case: from
-/// the far minimum of saddle 0 of the seed-1 chain, the strings of seed 3, with the paper's iid
-/// kicks (the case was found before fast mode's kicks were stratified).
+/// the far minimum of saddle 5 of the seed-1 chain, the strings of seed 3, with the paper's iid
+/// kicks (the case was found before fast mode's kicks were stratified). Until session 19 it was
+/// saddle 0's: since P-RFO's Newton tail that saddle comes out 1 ulp away, where a contact just
+/// touches on both sides of its unstable mode, so that neither descent goes below it and it has
+/// no edge (and no far minimum).
 #[test]
 fn regression_fast_connect_pushes_uphill() {
     let dir = tempfile::tempdir().unwrap();
@@ -1407,7 +1410,7 @@ fn regression_fast_connect_pushes_uphill() {
         ],
         &out_file,
     );
-    let spec = format!("{}#/saddles/0/far_minimum", path_str(&out_file));
+    let spec = format!("{}#/saddles/5/far_minimum", path_str(&out_file));
     let out = run_json(
         &[
             "saddles",

@@ -676,44 +676,95 @@ fn all_reference_saddles_with_128_strings() {
 /// 26.4M): the evaluations may grow by at most 5%.
 #[test]
 fn uphill_steps_rescue_hand_off_refinements() {
-    let disks = HertzDisks::paper();
-    let start = start_minimum(&disks);
     let with = SearchParams::fast();
     assert_eq!(with.refine.uphill_steps, 2);
     let mut without = with;
     without.refine.uphill_steps = 0;
+    let c = compare_strings(&without, &with);
+    assert!(c.hessians.1 < c.hessians.0, "Hessians {:?}", c.hessians);
+    assert!(
+        (c.evals.1 as f64) < 1.05 * c.evals.0 as f64,
+        "evaluations {:?}",
+        c.evals
+    );
+    assert!(c.same_end >= 28, "only {} of 32 strings end alike", c.same_end);
+    assert!(c.verified >= 24, "only {} of 32 strings verified", c.verified);
+}
+
+/// Two parameter sets on the same 32 strings from the reference minimum.
+struct Comparison {
+    /// Strings with the same outcome and, if any, the same saddle under both.
+    same_end: usize,
+    /// Strings verified under the second set.
+    verified: usize,
+    hessians: (u64, u64),
+    evals: (u64, u64),
+}
+
+/// The first 32 strings from the reference minimum under `a` and under `b`, after checking that
+/// every saddle `b` verifies has a max force below 1e-12 and index 1.
+fn compare_strings(a: &SearchParams, b: &SearchParams) -> Comparison {
+    let disks = HertzDisks::paper();
+    let start = start_minimum(&disks);
     let pairs: Vec<(StringAttempt, StringAttempt)> = StringSlot::all(1, 0, 32)
         .into_par_iter()
         .map(|slot| {
             (
-                run_string(&disks, &start, &without, slot),
-                run_string(&disks, &start, &with, slot),
+                run_string(&disks, &start, a, slot),
+                run_string(&disks, &start, b, slot),
             )
         })
         .collect();
     let (mut same_end, mut verified) = (0, 0);
-    for (a, b) in &pairs {
-        if let (Outcome::Saddle, Some(s)) = (b.outcome, &b.saddle) {
-            assert!(s.max_force < 1e-12 && s.index == 1, "string {}", b.string);
+    for (x, y) in &pairs {
+        if let (Outcome::Saddle, Some(s)) = (y.outcome, &y.saddle) {
+            assert!(s.max_force < 1e-12 && s.index == 1, "string {}", y.string);
             verified += 1;
         }
-        let end = |x: &StringAttempt| x.saddle.as_ref().map(|s| s.coords.clone());
-        let agree = match (end(a), end(b)) {
-            (Some(x), Some(y)) => same(&disks, &x, &y),
+        let end = |t: &StringAttempt| t.saddle.as_ref().map(|s| s.coords.clone());
+        let agree = match (end(x), end(y)) {
+            (Some(p), Some(q)) => same(&disks, &p, &q),
             (None, None) => true,
             _ => false,
-        } && a.outcome == b.outcome;
+        } && x.outcome == y.outcome;
         same_end += usize::from(agree);
     }
     let sum = |f: &dyn Fn(&(StringAttempt, StringAttempt)) -> u64| pairs.iter().map(f).sum::<u64>();
-    let hessians = (sum(&|p| p.0.hessian_evals), sum(&|p| p.1.hessian_evals));
-    let evals = (sum(&|p| p.0.force_evals), sum(&|p| p.1.force_evals));
+    let c = Comparison {
+        same_end,
+        verified,
+        hessians: (sum(&|p| p.0.hessian_evals), sum(&|p| p.1.hessian_evals)),
+        evals: (sum(&|p| p.0.force_evals), sum(&|p| p.1.force_evals)),
+    };
     eprintln!(
         "32 strings: Hessians {} -> {}, evaluations {} -> {}, {same_end} end alike, {verified} verified",
-        hessians.0, hessians.1, evals.0, evals.1
+        c.hessians.0, c.hessians.1, c.evals.0, c.evals.1
     );
-    assert!(hessians.1 < hessians.0, "Hessians {hessians:?}");
-    assert!((evals.1 as f64) < 1.05 * evals.0 as f64, "evaluations {evals:?}");
-    assert!(same_end >= 28, "only {same_end} of 32 strings end alike");
-    assert!(verified >= 24, "only {verified} of 32 strings verified");
+    c
+}
+
+/// Fast mode's refinement takes Newton steps (an LU solve, a tenth of a decomposition's cost at
+/// 19 disks) once P-RFO is in its quadratic regime (`refine.newton_tail`): from the reference
+/// minimum, 32 strings with and without. Every saddle is still refined to a max force below 1e-12
+/// with index 1, and the strings end where they end without the tail (its steps are P-RFO's to
+/// 1% where it takes them), for the same Hessians and evaluations to within 1%.
+#[test]
+fn newton_tail_ends_strings_where_p_rfo_does() {
+    let with = SearchParams::fast();
+    assert!(with.refine.newton_tail);
+    let mut without = with;
+    without.refine.newton_tail = false;
+    let c = compare_strings(&without, &with);
+    assert_eq!(c.same_end, 32, "only {} of 32 strings end alike", c.same_end);
+    assert!(
+        (c.hessians.1 as f64) < 1.01 * c.hessians.0 as f64,
+        "Hessians {:?}",
+        c.hessians
+    );
+    assert!(
+        (c.evals.1 as f64) < 1.01 * c.evals.0 as f64,
+        "evaluations {:?}",
+        c.evals
+    );
+    assert!(c.verified >= 24, "only {} of 32 strings verified", c.verified);
 }

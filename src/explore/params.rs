@@ -217,7 +217,8 @@ impl SearchParams {
     /// most 1.6 / lambda_max of the start's Hessian and 1.0, and no disk moving more than 1e-3 in
     /// one step); a cap of 5000
     /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted) once the
-    /// climbing image's max force is below 1e-5, a P-RFO which may take 2 steps that raise |g|;
+    /// climbing image's max force is below 1e-5, a P-RFO which may take 2 steps that raise |g|
+    /// and takes Newton steps without a decomposition once it is in the quadratic regime;
     /// single descents with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128
     /// strings against paper mode's saddles; the numbers are in the README): the adaptive step
@@ -254,6 +255,7 @@ impl SearchParams {
             }),
             refine: RefineParams {
                 uphill_steps: 2,
+                newton_tail: true,
                 ..paper.refine
             },
             descent: DescentParams {

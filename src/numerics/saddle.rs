@@ -4,6 +4,7 @@
 use super::linalg::{norm, spectrum, Spectrum, LARGE};
 use super::minimize::{try_closing_contact, Evaluated, Minimized};
 use crate::model::{max_abs, Landscape};
+use nalgebra::DMatrix;
 
 /// Iterations left to a refinement after its first step that raised `|g|`
 /// ([`RefineParams::uphill_steps`]): the step is a gamble, and one that has not paid off by then
@@ -26,6 +27,59 @@ const STALL_ITERATIONS: u64 = 3;
 /// 28 hand-off refinements that converged in 40 strings at 256 disks had one such iteration;
 /// 8 of the 15 that failed spent most of their 20 iterations on them.
 const STALL_CHANGE: f64 = 1e-3;
+
+/// The largest rational-function shift, relative to the smallest `|lambda|` it acts on, at which a
+/// P-RFO step counts as Newton's ([`RefineParams::newton_tail`]).
+const NEWTON_SHIFT: f64 = 1e-2;
+
+/// The Newton step `s` with `H s = -g` on the coordinates whose rows of `h` are not all zero (0
+/// on the others); None where `h` is singular there or the step is not finite. Below [`LARGE`]
+/// by nalgebra's LU with partial pivoting (9 us for the 19-disk Hessian, a tenth of its
+/// decomposition), from [`LARGE`] on by faer's blocked Bunch-Kaufman `LBL^T` (7 ms at 256 disks
+/// against 40 ms for the decomposition).
+fn newton_step(h: &DMatrix<f64>, g: &[f64]) -> Option<Vec<f64>> {
+    let n = g.len();
+    let kept: Vec<usize> = (0..n)
+        .filter(|&i| h.column(i).iter().any(|&v| v != 0.0))
+        .collect();
+    let m = kept.len();
+    let solved: Vec<f64> = if m >= LARGE {
+        use faer::linalg::solvers::Solve;
+        let reduced = faer::Mat::<f64>::from_fn(m, m, |r, c| h[(kept[r], kept[c])]);
+        let rhs = faer::Mat::<f64>::from_fn(m, 1, |r, _| -g[kept[r]]);
+        let x = reduced.lblt(faer::Side::Lower).solve(&rhs);
+        (0..m).map(|r| x[(r, 0)]).collect()
+    } else {
+        let reduced = DMatrix::from_fn(m, m, |r, c| h[(kept[r], kept[c])]);
+        let rhs = nalgebra::DVector::from_fn(m, |r, _| -g[kept[r]]);
+        reduced.lu().solve(&rhs)?.iter().copied().collect()
+    };
+    let mut step = vec![0.0; n];
+    for (&i, v) in kept.iter().zip(&solved) {
+        step[i] = *v;
+    }
+    step.iter().all(|v| v.is_finite()).then_some(step)
+}
+
+/// After a full step to `cur`: the try a quarter step further, for a contact that closes at the
+/// saddle ([`try_closing_contact`]); `(trust radius, ftol, iteration, step kind)`.
+fn after_full_step<L: Landscape + ?Sized>(
+    l: &L,
+    step: &[f64],
+    (trust, ftol, iterations, kind): (f64, f64, u64, &str),
+    cur: &mut Evaluated,
+    trial: &mut Evaluated,
+    force_evals: &mut u64,
+) {
+    let kept = try_closing_contact(l, step, trust, ftol, cur, trial, force_evals);
+    tracing::debug!(
+        iterations,
+        kept,
+        max_force = cur.max_force,
+        kind,
+        "quarter-step try"
+    );
+}
 
 /// Stalled iterations in a row after one that took the max force from `before` to `after`.
 fn stalled_after(stalled: u64, before: f64, after: f64) -> u64 {
@@ -62,6 +116,11 @@ pub struct RefineParams {
     /// such step the refinement has [`UPHILL_GRACE`] iterations left.
     #[serde(default)]
     pub uphill_steps: u64,
+    /// Newton steps without a decomposition once P-RFO is in its quadratic regime (see
+    /// [`refine_saddle`]). false (the default, and stores made before this existed): every
+    /// iteration decomposes its Hessian.
+    #[serde(default)]
+    pub newton_tail: bool,
 }
 
 impl Default for RefineParams {
@@ -73,6 +132,7 @@ impl Default for RefineParams {
             max_iter: 100,
             soft_factor: 10.0,
             uphill_steps: 0,
+            newton_tail: false,
         }
     }
 }
@@ -120,6 +180,16 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// than the last, but for up to `uphill_steps` full steps taken although they raise it (after
 /// the first of which the refinement has [`UPHILL_GRACE`] iterations left). From [`LARGE`] on, a
 /// refinement that stalls ends early ([`STALL_ITERATIONS`]).
+///
+/// With `newton_tail`, after an iteration that shows the quadratic regime the next ones take the
+/// Newton step `H s = -g` by a factorisation ([`newton_step`]: a tenth of a decomposition's cost
+/// at 19 disks, a sixth at 256) on the coordinates whose Hessian rows are not all zero (free rattlers stay put, as P-RFO leaves
+/// zero modes alone). The regime: one negative active mode, the one followed; no modes left alone
+/// but zero ones; both rational-function shifts below [`NEWTON_SHIFT`] of the smallest `|lambda|`
+/// they act on (so that P-RFO's step is Newton's to that fraction); the full step taken, lowering
+/// `|g|`. A Newton step is taken only whole, within the trust radius and lowering `|g|`; else the
+/// iteration decomposes the same Hessian and goes on as P-RFO. The index is checked where it
+/// always is, at the refined point.
 pub fn refine_saddle<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -138,9 +208,21 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
     x0: &[f64],
     follow: &[f64],
     p: &RefineParams,
-    mut first: Option<Spectrum>,
+    first: Option<Spectrum>,
 ) -> Minimized {
+    refine(l, x0, follow, p, first).0
+}
+
+/// [`refine_saddle_from`] and the number of its iterations that took a Newton step.
+fn refine<L: Landscape + ?Sized>(
+    l: &L,
+    x0: &[f64],
+    follow: &[f64],
+    p: &RefineParams,
+    mut first: Option<Spectrum>,
+) -> (Minimized, u64) {
     let n = x0.len();
+    let mut newton_steps = 0;
     let mut cur = Evaluated::at(l, x0.to_vec());
     let (mut iterations, mut force_evals, mut hessian_evals) = (0, 1, 0);
     let mut followed = follow.to_vec();
@@ -151,15 +233,47 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
     let mut trial = Evaluated::scratch(n);
     // Iterations in a row that changed the max force by less than STALL_CHANGE.
     let mut stalled: u64 = 0;
+    // The last iteration showed the quadratic regime: try Newton's step first.
+    let mut newton = false;
     'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
         if went_up.is_some_and(|t| iterations - t >= UPHILL_GRACE) || stalled >= STALL_ITERATIONS {
             break;
         }
         iterations += 1;
         let max_force = cur.max_force;
-        let s = first.take().unwrap_or_else(|| {
+        let mut hessian = None;
+        if std::mem::take(&mut newton) {
+            let h = l.hessian(&cur.x);
             hessian_evals += 1;
-            spectrum(l.hessian(&cur.x))
+            if let Some(step) = newton_step(&h, &cur.g).filter(|s| max_abs(s) <= trust) {
+                trial.step_from(l, &cur.x, &step, 1.0);
+                force_evals += 1;
+                tracing::debug!(
+                    iterations,
+                    max_force = trial.max_force,
+                    energy = trial.energy,
+                    "newton step"
+                );
+                if trial.finite() && norm(&trial.g) < norm(&cur.g) {
+                    std::mem::swap(&mut cur, &mut trial);
+                    let closing = (trust, p.ftol, iterations, "newton");
+                    after_full_step(l, &step, closing, &mut cur, &mut trial, &mut force_evals);
+                    if n >= LARGE {
+                        stalled = stalled_after(stalled, max_force, cur.max_force);
+                    }
+                    newton = true;
+                    newton_steps += 1;
+                    continue;
+                }
+            }
+            hessian = Some(h);
+        }
+        let s = first.take().unwrap_or_else(|| match hessian.take() {
+            Some(h) => spectrum(h),
+            None => {
+                hessian_evals += 1;
+                spectrum(l.hessian(&cur.x))
+            }
         });
         let scale = s.values.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         let zero = 1e-12 * scale;
@@ -178,6 +292,7 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
         // Follow a negative mode when there is one (the overlap alone can jump to a positive mode
         // when contacts form or break and two modes cross).
         let negative: Vec<usize> = (0..n).filter(|&k| s.values[k] < -cut).collect();
+        let negative_count = negative.len();
         let candidates: Vec<usize> = if negative.is_empty() {
             (0..n).collect()
         } else {
@@ -198,6 +313,15 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
             .map(|k| (s.values[k], gk[k]))
             .collect();
         let lambda_n = rfo_shift(&others);
+        // Whether this iteration is in Newton's quadratic regime (`newton_tail`).
+        let quadratic = p.newton_tail
+            && negative_count == 1
+            && s.values[f] < -cut
+            && (0..n).all(|k| active(k) || s.values[k].abs() <= zero)
+            && lambda_p <= NEWTON_SHIFT * lf.abs()
+            && others
+                .iter()
+                .all(|&(lk, _)| lambda_n.abs() <= NEWTON_SHIFT * lk.abs());
         let mut step = vec![0.0; n];
         for k in 0..n {
             let h = if k == f {
@@ -245,15 +369,10 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
                     went_up.get_or_insert(iterations);
                 }
                 std::mem::swap(&mut cur, &mut trial);
+                newton = quadratic && lower && length == full;
                 if length == full {
-                    let kept =
-                        try_closing_contact(l, &step, trust, p.ftol, &mut cur, &mut trial, &mut force_evals);
-                    tracing::debug!(
-                        iterations,
-                        kept,
-                        max_force = cur.max_force,
-                        "p-rfo quarter-step try"
-                    );
+                    let closing = (trust, p.ftol, iterations, "p-rfo");
+                    after_full_step(l, &step, closing, &mut cur, &mut trial, &mut force_evals);
                 }
                 if length == trust {
                     trust = (2.0 * trust).min(p.max_step);
@@ -270,7 +389,10 @@ pub fn refine_saddle_from<L: Landscape + ?Sized>(
             }
         }
     }
-    cur.into_minimized(iterations, force_evals, hessian_evals, p.accept)
+    (
+        cur.into_minimized(iterations, force_evals, hessian_evals, p.accept),
+        newton_steps,
+    )
 }
 /// Number of eigenvalues below `-tol`.
 pub fn count_negative(values: &[f64], tol: f64) -> usize {
@@ -321,6 +443,97 @@ mod tests {
             ..RefineParams::default()
         };
         refine_saddle(&Slope { eps, dim }, &vec![0.0; dim], &follow, &p)
+    }
+
+    /// `E = cos x_0 + x_1^2 / 2 + x_1^4 / 10 + x_0 x_1 / 4` in 4 coordinates, `x_2` and `x_3`
+    /// free (no energy, zero Hessian rows: a rattler's): an index-1 saddle at the origin of
+    /// `(x_0, x_1)`, anharmonic, so that a refinement from a little way off takes several
+    /// iterations. Within 1e-3 of the saddle its Hessian is `understated` times the true one
+    /// (1: the true one).
+    struct Anharmonic {
+        understated: f64,
+    }
+
+    impl Landscape for Anharmonic {
+        fn dim(&self) -> usize {
+            4
+        }
+        fn energy(&self, x: &[f64]) -> f64 {
+            x[0].cos() + 0.5 * x[1] * x[1] + 0.1 * x[1].powi(4) + 0.25 * x[0] * x[1]
+        }
+        fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+            grad[0] = -x[0].sin() + 0.25 * x[1];
+            grad[1] = x[1] + 0.4 * x[1].powi(3) + 0.25 * x[0];
+            grad[2] = 0.0;
+            grad[3] = 0.0;
+            self.energy(x)
+        }
+        fn hessian(&self, x: &[f64]) -> DMatrix<f64> {
+            let mut h = DMatrix::zeros(4, 4);
+            h[(0, 0)] = -x[0].cos();
+            h[(1, 1)] = 1.0 + 1.2 * x[1] * x[1];
+            h[(0, 1)] = 0.25;
+            h[(1, 0)] = 0.25;
+            let near = x[0] * x[0] + x[1] * x[1] < 1e-6;
+            h * if near { self.understated } else { 1.0 }
+        }
+    }
+
+    /// The refinement from `(0.005, -0.004, 5, -7)` following `x_0`, without and with
+    /// `newton_tail`, each with its count of Newton steps.
+    fn without_and_with_tail(l: &Anharmonic) -> [(Minimized, u64); 2] {
+        let x0 = [0.005, -0.004, 5.0, -7.0];
+        let follow = [1.0, 0.0, 0.0, 0.0];
+        [false, true].map(|newton_tail| {
+            let p = RefineParams {
+                newton_tail,
+                ..RefineParams::default()
+            };
+            refine(l, &x0, &follow, &p, None)
+        })
+    }
+
+    /// With `newton_tail` the refinement ends at the saddle P-RFO reaches, to rounding, with
+    /// Newton steps for its last iterations (one decomposition in all here) and the free
+    /// coordinates untouched; without, every iteration decomposes. (From within the trust
+    /// radius: farther away the steps are cut to it and no iteration is quadratic.)
+    #[test]
+    fn newton_tail_ends_where_p_rfo_does_with_fewer_decompositions() {
+        let [(a, none), (b, newton)] = without_and_with_tail(&Anharmonic { understated: 1.0 });
+        assert_eq!(none, 0);
+        assert!(a.converged && b.converged, "{a:?} {b:?}");
+        assert!(a.x[0].abs() < 1e-13 && a.x[1].abs() < 1e-13, "{a:?}");
+        for k in 0..2 {
+            assert!((a.x[k] - b.x[k]).abs() < 1e-13, "{a:?} {b:?}");
+        }
+        assert_eq!((b.x[2], b.x[3]), (5.0, -7.0));
+        assert!(newton >= 1, "{newton} Newton steps in {b:?}");
+        assert_eq!(b.hessian_evals, b.iterations);
+        assert_eq!(
+            (a.iterations, b.iterations - newton),
+            (b.iterations, 1),
+            "{a:?} {b:?}"
+        );
+    }
+
+    /// A Newton step that does not lower `|g|` is not taken: the iteration decomposes the same
+    /// Hessian and goes on as P-RFO, so the refinement ends where it ends without the tail, to the
+    /// bit, at the cost of the rejected trial point's evaluation. Here the Hessian near the saddle
+    /// is 0.3 times the true one, so that every full step there is 3.3 times too long and raises
+    /// `|g|`: the first, true, step lands within 1e-3 in the quadratic regime, and the Newton step
+    /// tried there is the only one (no later full step lowers `|g|`).
+    #[test]
+    fn a_newton_step_that_raises_the_force_falls_back_to_p_rfo() {
+        let [(a, _), (b, newton)] = without_and_with_tail(&Anharmonic { understated: 0.3 });
+        assert!(a.converged, "{a:?}");
+        assert_eq!(newton, 0);
+        assert_eq!(a.x, b.x);
+        assert_eq!((a.iterations, a.hessian_evals), (b.iterations, b.hessian_evals));
+        assert_eq!(
+            b.force_evals,
+            a.force_evals + 1,
+            "one Newton step tried: {a:?} {b:?}"
+        );
     }
 
     #[test]
