@@ -697,6 +697,8 @@ struct Comparison {
     same_end: usize,
     /// Strings verified under the second set.
     verified: usize,
+    /// Strings with a saddle under both sets at the same coordinates to the bit.
+    identical: usize,
     hessians: (u64, u64),
     evals: (u64, u64),
 }
@@ -715,13 +717,14 @@ fn compare_strings(a: &SearchParams, b: &SearchParams) -> Comparison {
             )
         })
         .collect();
-    let (mut same_end, mut verified) = (0, 0);
+    let (mut same_end, mut verified, mut identical) = (0, 0, 0);
     for (x, y) in &pairs {
         if let (Outcome::Saddle, Some(s)) = (y.outcome, &y.saddle) {
             assert!(s.max_force < 1e-12 && s.index == 1, "string {}", y.string);
             verified += 1;
         }
         let end = |t: &StringAttempt| t.saddle.as_ref().map(|s| s.coords.clone());
+        identical += usize::from(matches!((end(x), end(y)), (Some(p), Some(q)) if p == q));
         let agree = match (end(x), end(y)) {
             (Some(p), Some(q)) => same(&disks, &p, &q),
             (None, None) => true,
@@ -733,21 +736,23 @@ fn compare_strings(a: &SearchParams, b: &SearchParams) -> Comparison {
     let c = Comparison {
         same_end,
         verified,
+        identical,
         hessians: (sum(&|p| p.0.hessian_evals), sum(&|p| p.1.hessian_evals)),
         evals: (sum(&|p| p.0.force_evals), sum(&|p| p.1.force_evals)),
     };
     eprintln!(
-        "32 strings: Hessians {} -> {}, evaluations {} -> {}, {same_end} end alike, {verified} verified",
+        "32 strings: Hessians {} -> {}, evaluations {} -> {}, {same_end} end alike, {verified} verified, {identical} to the bit",
         c.hessians.0, c.hessians.1, c.evals.0, c.evals.1
     );
     c
 }
 
-/// Fast mode's refinement takes Newton steps (an LU solve, a tenth of a decomposition's cost at
-/// 19 disks) once P-RFO is in its quadratic regime (`refine.newton_tail`): from the reference
-/// minimum, 32 strings with and without. Every saddle is still refined to a max force below 1e-12
-/// with index 1, and the strings end where they end without the tail (its steps are P-RFO's to
-/// 1% where it takes them), for the same Hessians and evaluations to within 1%.
+/// Fast mode's refinement takes Newton steps (a Bunch-Kaufman solve, a sixth of a
+/// decomposition's cost at 19 disks) once P-RFO is in its quadratic regime (`refine.newton_tail`):
+/// from the reference minimum, 32 strings with and without. Every saddle is still refined to a
+/// max force below 1e-12 with index 1, every string ends where it ends without the tail, and the
+/// Hessians and evaluations grow by less than 1%. Some saddles differ in their last bits (the tail
+/// was taken: without it the code is the same, to the bit).
 #[test]
 fn newton_tail_ends_strings_where_p_rfo_does() {
     let with = SearchParams::fast();
@@ -756,6 +761,11 @@ fn newton_tail_ends_strings_where_p_rfo_does() {
     without.refine.newton_tail = false;
     let c = compare_strings(&without, &with);
     assert_eq!(c.same_end, 32, "only {} of 32 strings end alike", c.same_end);
+    assert!(
+        c.identical < c.verified,
+        "the tail was not taken: all {} saddles to the bit",
+        c.identical
+    );
     assert!(
         (c.hessians.1 as f64) < 1.01 * c.hessians.0 as f64,
         "Hessians {:?}",

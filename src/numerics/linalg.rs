@@ -93,8 +93,26 @@ fn decompose_blocked(h: &DMatrix<f64>, vectors: bool) -> Option<(Vec<f64>, Optio
 fn count_below_blocked(h: &DMatrix<f64>, x: f64) -> Option<usize> {
     let n = h.nrows();
     let shifted = faer::Mat::<f64>::from_fn(n, n, |r, c| if r == c { h[(r, c)] - x } else { h[(r, c)] });
-    let f = shifted.lblt(faer::Side::Lower);
+    inertia(&shifted.lblt(faer::Side::Lower))
+}
+
+/// `x` with `h x = b` by faer's Bunch-Kaufman factorisation of the symmetric `h`, and the number
+/// of `h`'s eigenvalues at or below 0 from its pivots (as [`count_below`] from [`LARGE`] on).
+/// None where a pivot or `x` is not finite (a singular `h` gives an infinite `x`).
+pub(crate) fn solve_symmetric(h: faer::Mat<f64>, b: &[f64]) -> Option<(Vec<f64>, usize)> {
+    use faer::linalg::solvers::Solve;
+    let f = h.lblt(faer::Side::Lower);
+    let below = inertia(&f)?;
+    let x = f.solve(faer::Mat::<f64>::from_fn(b.len(), 1, |r, _| b[r]));
+    let x: Vec<f64> = (0..b.len()).map(|r| x[(r, 0)]).collect();
+    x.iter().all(|v| v.is_finite()).then_some((x, below))
+}
+
+/// The eigenvalues at or below 0 of `B` in a Bunch-Kaufman factorisation (those of the factorised
+/// matrix, by Sylvester's law of inertia); None where a pivot is not finite.
+fn inertia(f: &faer::linalg::solvers::Lblt<f64>) -> Option<usize> {
     let (d, e) = (f.B_diag().column_vector(), f.B_subdiag().column_vector());
+    let n = d.nrows();
     let (mut count, mut k) = (0, 0);
     while k < n {
         if k + 1 < n && e[k] != 0.0 {

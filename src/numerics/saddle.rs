@@ -1,7 +1,7 @@
 //! Newton-type refinement of a saddle (partitioned rational function optimisation with mode
 //! following) and the count of negative Hessian modes.
 
-use super::linalg::{norm, spectrum, Spectrum, LARGE};
+use super::linalg::{norm, solve_symmetric, spectrum, Spectrum, LARGE};
 use super::minimize::{try_closing_contact, Evaluated, Minimized};
 use crate::model::{max_abs, Landscape};
 use nalgebra::DMatrix;
@@ -29,40 +29,41 @@ const STALL_ITERATIONS: u64 = 3;
 const STALL_CHANGE: f64 = 1e-3;
 
 /// The largest rational-function shift, relative to the smallest `|lambda|` it acts on, at which a
-/// P-RFO step counts as Newton's ([`RefineParams::newton_tail`]).
+/// P-RFO step counts as Newton's ([`RefineParams::newton_tail`]). A guard rather than a limit in
+/// practice: the shifts grow as the square of the step, so within the trust radius they are far
+/// smaller (0.1 and 1 instead give the same steps on the paper job's minima).
 const NEWTON_SHIFT: f64 = 1e-2;
 
 /// The Newton step `s` with `H s = -g` on the coordinates whose rows of `h` are not all zero (0
-/// on the others); None where `h` is singular there or the step is not finite. Below [`LARGE`]
-/// by nalgebra's LU with partial pivoting (9 us for the 19-disk Hessian, a tenth of its
-/// decomposition), from [`LARGE`] on by faer's blocked Bunch-Kaufman `LBL^T` (7 ms at 256 disks
-/// against 40 ms for the decomposition).
-fn newton_step(h: &DMatrix<f64>, g: &[f64]) -> Option<Vec<f64>> {
+/// on the others), by faer's Bunch-Kaufman `LBL^T` (14 us for the 19-disk Hessian against 90 us
+/// for its decomposition; 7 ms against 40 ms at 256 disks). None unless `zero_modes` coordinates
+/// are left out and the rest of `h` has exactly one eigenvalue at or below 0 (its inertia, from
+/// the factorisation's pivots), or where the step is not finite.
+fn newton_step(h: &DMatrix<f64>, g: &[f64], zero_modes: usize) -> Option<Vec<f64>> {
     let n = g.len();
     let kept: Vec<usize> = (0..n)
         .filter(|&i| h.column(i).iter().any(|&v| v != 0.0))
         .collect();
+    if n - kept.len() != zero_modes {
+        return None;
+    }
     let m = kept.len();
-    let solved: Vec<f64> = if m >= LARGE {
-        use faer::linalg::solvers::Solve;
-        let reduced = faer::Mat::<f64>::from_fn(m, m, |r, c| h[(kept[r], kept[c])]);
-        let rhs = faer::Mat::<f64>::from_fn(m, 1, |r, _| -g[kept[r]]);
-        let x = reduced.lblt(faer::Side::Lower).solve(&rhs);
-        (0..m).map(|r| x[(r, 0)]).collect()
-    } else {
-        let reduced = DMatrix::from_fn(m, m, |r, c| h[(kept[r], kept[c])]);
-        let rhs = nalgebra::DVector::from_fn(m, |r, _| -g[kept[r]]);
-        reduced.lu().solve(&rhs)?.iter().copied().collect()
-    };
+    let reduced = faer::Mat::<f64>::from_fn(m, m, |r, c| h[(kept[r], kept[c])]);
+    let rhs: Vec<f64> = kept.iter().map(|&i| -g[i]).collect();
+    let (solved, below) = solve_symmetric(reduced, &rhs)?;
+    if below != 1 {
+        return None;
+    }
     let mut step = vec![0.0; n];
     for (&i, v) in kept.iter().zip(&solved) {
         step[i] = *v;
     }
-    step.iter().all(|v| v.is_finite()).then_some(step)
+    Some(step)
 }
 
-/// After a full step to `cur`: the try a quarter step further, for a contact that closes at the
-/// saddle ([`try_closing_contact`]); `(trust radius, ftol, iteration, step kind)`.
+/// After a full step to `cur`: a try a quarter step further, for a contact that closes at the
+/// saddle ([`try_closing_contact`]); `(trust radius, ftol, iteration, step kind)`. Whether the
+/// try was kept.
 fn after_full_step<L: Landscape + ?Sized>(
     l: &L,
     step: &[f64],
@@ -70,7 +71,7 @@ fn after_full_step<L: Landscape + ?Sized>(
     cur: &mut Evaluated,
     trial: &mut Evaluated,
     force_evals: &mut u64,
-) {
+) -> bool {
     let kept = try_closing_contact(l, step, trust, ftol, cur, trial, force_evals);
     tracing::debug!(
         iterations,
@@ -79,6 +80,7 @@ fn after_full_step<L: Landscape + ?Sized>(
         kind,
         "quarter-step try"
     );
+    kept
 }
 
 /// Stalled iterations in a row after one that took the max force from `before` to `after`.
@@ -182,14 +184,16 @@ fn rfo_shift(modes: &[(f64, f64)]) -> f64 {
 /// refinement that stalls ends early ([`STALL_ITERATIONS`]).
 ///
 /// With `newton_tail`, after an iteration that shows the quadratic regime the next ones take the
-/// Newton step `H s = -g` by a factorisation ([`newton_step`]: a tenth of a decomposition's cost
-/// at 19 disks, a sixth at 256) on the coordinates whose Hessian rows are not all zero (free rattlers stay put, as P-RFO leaves
-/// zero modes alone). The regime: one negative active mode, the one followed; no modes left alone
-/// but zero ones; both rational-function shifts below [`NEWTON_SHIFT`] of the smallest `|lambda|`
-/// they act on (so that P-RFO's step is Newton's to that fraction); the full step taken, lowering
-/// `|g|`. A Newton step is taken only whole, within the trust radius and lowering `|g|`; else the
-/// iteration decomposes the same Hessian and goes on as P-RFO. The index is checked where it
-/// always is, at the refined point.
+/// Newton step `H s = -g` by a factorisation ([`newton_step`]: a sixth of a decomposition's cost
+/// at 19 and at 256 disks). The regime: one negative active mode, the one followed; no modes
+/// left alone but zero ones; both rational-function shifts below [`NEWTON_SHIFT`] of the
+/// smallest `|lambda|` they act on (so that P-RFO's step is Newton's to that fraction); the full
+/// step taken, lowering `|g|`, and no contact closing (no quarter step kept). A Newton step is
+/// taken only where the Hessian's zero modes are still as many as its all-zero rows (free
+/// rattlers, which stay put, as P-RFO leaves zero modes alone), the rest of it has exactly one
+/// eigenvalue at or below 0, and the whole step lies within the trust radius and lowers `|g|`;
+/// else the iteration decomposes the same Hessian and goes on as P-RFO. The index is verified
+/// where it always is, at the refined point.
 pub fn refine_saddle<L: Landscape + ?Sized>(
     l: &L,
     x0: &[f64],
@@ -233,8 +237,9 @@ fn refine<L: Landscape + ?Sized>(
     let mut trial = Evaluated::scratch(n);
     // Iterations in a row that changed the max force by less than STALL_CHANGE.
     let mut stalled: u64 = 0;
-    // The last iteration showed the quadratic regime: try Newton's step first.
-    let mut newton = false;
+    // The last iteration showed the quadratic regime (with this many zero modes): try Newton's
+    // step first.
+    let mut newton: Option<usize> = None;
     'outer: while cur.max_force >= p.ftol && iterations < p.max_iter && cur.max_force.is_finite() {
         if went_up.is_some_and(|t| iterations - t >= UPHILL_GRACE) || stalled >= STALL_ITERATIONS {
             break;
@@ -242,10 +247,10 @@ fn refine<L: Landscape + ?Sized>(
         iterations += 1;
         let max_force = cur.max_force;
         let mut hessian = None;
-        if std::mem::take(&mut newton) {
+        if let Some(zero_modes) = newton.take() {
             let h = l.hessian(&cur.x);
             hessian_evals += 1;
-            if let Some(step) = newton_step(&h, &cur.g).filter(|s| max_abs(s) <= trust) {
+            if let Some(step) = newton_step(&h, &cur.g, zero_modes).filter(|s| max_abs(s) <= trust) {
                 trial.step_from(l, &cur.x, &step, 1.0);
                 force_evals += 1;
                 tracing::debug!(
@@ -257,11 +262,12 @@ fn refine<L: Landscape + ?Sized>(
                 if trial.finite() && norm(&trial.g) < norm(&cur.g) {
                     std::mem::swap(&mut cur, &mut trial);
                     let closing = (trust, p.ftol, iterations, "newton");
-                    after_full_step(l, &step, closing, &mut cur, &mut trial, &mut force_evals);
+                    let kept = after_full_step(l, &step, closing, &mut cur, &mut trial, &mut force_evals);
                     if n >= LARGE {
                         stalled = stalled_after(stalled, max_force, cur.max_force);
                     }
-                    newton = true;
+                    // (A kept quarter step is a contact closing: the linear regime.)
+                    newton = (!kept).then_some(zero_modes);
                     newton_steps += 1;
                     continue;
                 }
@@ -314,9 +320,9 @@ fn refine<L: Landscape + ?Sized>(
             .collect();
         let lambda_n = rfo_shift(&others);
         // Whether this iteration is in Newton's quadratic regime (`newton_tail`).
+        let zero_modes = (0..n).filter(|&k| s.values[k].abs() <= zero).count();
         let quadratic = p.newton_tail
             && negative_count == 1
-            && s.values[f] < -cut
             && (0..n).all(|k| active(k) || s.values[k].abs() <= zero)
             && lambda_p <= NEWTON_SHIFT * lf.abs()
             && others
@@ -369,11 +375,12 @@ fn refine<L: Landscape + ?Sized>(
                     went_up.get_or_insert(iterations);
                 }
                 std::mem::swap(&mut cur, &mut trial);
-                newton = quadratic && lower && length == full;
+                let mut kept = false;
                 if length == full {
                     let closing = (trust, p.ftol, iterations, "p-rfo");
-                    after_full_step(l, &step, closing, &mut cur, &mut trial, &mut force_evals);
+                    kept = after_full_step(l, &step, closing, &mut cur, &mut trial, &mut force_evals);
                 }
+                newton = (quadratic && lower && length == full && !kept).then_some(zero_modes);
                 if length == trust {
                     trust = (2.0 * trust).min(p.max_step);
                 }
@@ -449,9 +456,11 @@ mod tests {
     /// free (no energy, zero Hessian rows: a rattler's): an index-1 saddle at the origin of
     /// `(x_0, x_1)`, anharmonic, so that a refinement from a little way off takes several
     /// iterations. Within 1e-3 of the saddle its Hessian is `understated` times the true one
-    /// (1: the true one).
+    /// (1: the true one), and with `flipped` its `x_1` curvature has the wrong sign there (a
+    /// second negative mode).
     struct Anharmonic {
         understated: f64,
+        flipped: bool,
     }
 
     impl Landscape for Anharmonic {
@@ -475,6 +484,9 @@ mod tests {
             h[(0, 1)] = 0.25;
             h[(1, 0)] = 0.25;
             let near = x[0] * x[0] + x[1] * x[1] < 1e-6;
+            if near && self.flipped {
+                h[(1, 1)] = -h[(1, 1)];
+            }
             h * if near { self.understated } else { 1.0 }
         }
     }
@@ -499,7 +511,10 @@ mod tests {
     /// radius: farther away the steps are cut to it and no iteration is quadratic.)
     #[test]
     fn newton_tail_ends_where_p_rfo_does_with_fewer_decompositions() {
-        let [(a, none), (b, newton)] = without_and_with_tail(&Anharmonic { understated: 1.0 });
+        let [(a, none), (b, newton)] = without_and_with_tail(&Anharmonic {
+            understated: 1.0,
+            flipped: false,
+        });
         assert_eq!(none, 0);
         assert!(a.converged && b.converged, "{a:?} {b:?}");
         assert!(a.x[0].abs() < 1e-13 && a.x[1].abs() < 1e-13, "{a:?}");
@@ -524,7 +539,10 @@ mod tests {
     /// tried there is the only one (no later full step lowers `|g|`).
     #[test]
     fn a_newton_step_that_raises_the_force_falls_back_to_p_rfo() {
-        let [(a, _), (b, newton)] = without_and_with_tail(&Anharmonic { understated: 0.3 });
+        let [(a, _), (b, newton)] = without_and_with_tail(&Anharmonic {
+            understated: 0.3,
+            flipped: false,
+        });
         assert!(a.converged, "{a:?}");
         assert_eq!(newton, 0);
         assert_eq!(a.x, b.x);
@@ -534,6 +552,73 @@ mod tests {
             a.force_evals + 1,
             "one Newton step tried: {a:?} {b:?}"
         );
+    }
+
+    /// Where the Hessian has a second eigenvalue below 0 by the time the tail would take over, its
+    /// factorisation's inertia refuses the Newton step before any trial point: the refinement is
+    /// P-RFO's to the bit, evaluations included.
+    #[test]
+    fn a_second_negative_mode_refuses_the_newton_step() {
+        let [(a, _), (b, newton)] = without_and_with_tail(&Anharmonic {
+            understated: 1.0,
+            flipped: true,
+        });
+        assert_eq!(newton, 0);
+        assert_eq!(a.x, b.x);
+        assert_eq!(
+            (a.iterations, a.hessian_evals, a.force_evals),
+            (b.iterations, b.hessian_evals, b.force_evals)
+        );
+    }
+
+    /// `newton_step` against nalgebra's LU on Hessian-like matrices with free coordinates (zero
+    /// rows and columns) and one negative eigenvalue, below and from [`LARGE`]; it refuses a
+    /// second negative eigenvalue and a count of zero modes that is not the zero rows'.
+    #[test]
+    fn newton_steps_solve_on_the_coordinates_that_are_not_free() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for n in [6, 38, LARGE + 13] {
+            // Q diag(-1, 1, 2, ...) Q^T on all but the last two coordinates, which are free.
+            let m = n - 2;
+            let q = DMatrix::from_fn(m, m, |_, _| rng.gen_range(-1.0..1.0)).qr().q();
+            let d = DMatrix::from_diagonal(&nalgebra::DVector::from_fn(m, |i, _| {
+                if i == 0 {
+                    -1.0
+                } else {
+                    i as f64
+                }
+            }));
+            let inner = &q * d * q.transpose();
+            let mut h = DMatrix::zeros(n, n);
+            h.view_mut((0, 0), (m, m)).copy_from(&inner);
+            let g: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let step = newton_step(&h, &g, 2).expect("one negative eigenvalue");
+            let rhs = nalgebra::DVector::from_fn(m, |r, _| -g[r]);
+            let lu = inner.clone().lu().solve(&rhs).expect("regular");
+            for r in 0..m {
+                assert!(
+                    (step[r] - lu[r]).abs() < 1e-10 * (1.0 + lu[r].abs()),
+                    "n {n}, {r}"
+                );
+            }
+            assert_eq!((step[n - 2], step[n - 1]), (0.0, 0.0));
+            assert!(newton_step(&h, &g, 0).is_none(), "n {n}: zero modes miscounted");
+            let mut two = h.clone();
+            let flip =
+                &q * DMatrix::from_diagonal(&nalgebra::DVector::from_fn(m, |i, _| {
+                    if i < 2 {
+                        -1.0
+                    } else {
+                        i as f64
+                    }
+                })) * q.transpose();
+            two.view_mut((0, 0), (m, m)).copy_from(&flip);
+            assert!(
+                newton_step(&two, &g, 2).is_none(),
+                "n {n}: two negative eigenvalues"
+            );
+        }
     }
 
     #[test]
