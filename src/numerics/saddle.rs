@@ -321,9 +321,10 @@ fn refine<L: Landscape + ?Sized>(
         let lambda_n = rfo_shift(&others);
         // Whether this iteration is in Newton's quadratic regime (`newton_tail`).
         let zero_modes = (0..n).filter(|&k| s.values[k].abs() <= zero).count();
+        let left_alone = (0..n).filter(|&k| !active(k)).count();
         let quadratic = p.newton_tail
             && negative_count == 1
-            && (0..n).all(|k| active(k) || s.values[k].abs() <= zero)
+            && left_alone == zero_modes
             && lambda_p <= NEWTON_SHIFT * lf.abs()
             && others
                 .iter()
@@ -505,6 +506,14 @@ mod tests {
         })
     }
 
+    /// `b` (with the tail, `newton` Newton steps) is P-RFO's refinement `a` to the bit: no Newton
+    /// step, the same point, iterations and Hessians.
+    fn assert_p_rfos(a: &Minimized, b: &Minimized, newton: u64) {
+        assert_eq!(newton, 0);
+        assert_eq!(a.x, b.x);
+        assert_eq!((a.iterations, a.hessian_evals), (b.iterations, b.hessian_evals));
+    }
+
     /// With `newton_tail` the refinement ends at the saddle P-RFO reaches, to rounding, with
     /// Newton steps for its last iterations (one decomposition in all here) and the free
     /// coordinates untouched; without, every iteration decomposes. (From within the trust
@@ -544,9 +553,7 @@ mod tests {
             flipped: false,
         });
         assert!(a.converged, "{a:?}");
-        assert_eq!(newton, 0);
-        assert_eq!(a.x, b.x);
-        assert_eq!((a.iterations, a.hessian_evals), (b.iterations, b.hessian_evals));
+        assert_p_rfos(&a, &b, newton);
         assert_eq!(
             b.force_evals,
             a.force_evals + 1,
@@ -563,12 +570,8 @@ mod tests {
             understated: 1.0,
             flipped: true,
         });
-        assert_eq!(newton, 0);
-        assert_eq!(a.x, b.x);
-        assert_eq!(
-            (a.iterations, a.hessian_evals, a.force_evals),
-            (b.iterations, b.hessian_evals, b.force_evals)
-        );
+        assert_p_rfos(&a, &b, newton);
+        assert_eq!(a.force_evals, b.force_evals);
     }
 
     /// `newton_step` against nalgebra's LU on Hessian-like matrices with free coordinates (zero
