@@ -292,7 +292,7 @@ fn child(spec: &str) {
             let mut u = unique.lock().expect("lock");
             let seen = u
                 .iter()
-                .any(|(x, r)| p.identity.same(&s.coords, &s.rattlers, x, r));
+                .any(|(x, r)| p.identity.same(&disks, &s.coords, &s.rattlers, x, r));
             if !seen {
                 u.push((s.coords.clone(), s.rattlers.clone()));
             }

@@ -20,6 +20,10 @@
 //! precision by Newton); and whether each descent ends in the minimum that an accurate gradient
 //! flow (Dormand-Prince 5(4), tolerance 1e-11) reaches from the same saddle. "paper (raw)" is what
 //! the paper's own method reports: the converged climbing image before any refinement.
+//!
+//! Unique saddles are told apart by fast mode's identity rule, for both methods:
+//! `HYDRA_BENCH_FAST='{"identity": {"floppy": "contacts"}}'` compares saddles without
+//! non-rattlers on their pressed disks only (`numerics::identity::Floppy`).
 
 #[allow(dead_code)] // (uses the minima and the reference descent, not the store's columns)
 mod common;
@@ -104,7 +108,7 @@ fn run_method(
 ) -> (Tally, Tally) {
     let mut t = Tally::default();
     let mut raw = Tally::default();
-    let id = Identity::default();
+    let id = p.identity;
     for (m, start) in minima.iter().enumerate() {
         let t0 = Instant::now();
         let attempts: Vec<StringAttempt> = StringSlot::all(run_seed, m as u64, strings)
@@ -117,7 +121,7 @@ fn run_method(
             if let (Outcome::Saddle, Some(s)) = (a.outcome, &a.saddle) {
                 let seen = unique.iter().position(|&u| {
                     let o = attempts[u].saddle.as_ref().expect("saddle");
-                    id.same(&s.coords, &s.rattlers, &o.coords, &o.rattlers)
+                    id.same(disks, &s.coords, &s.rattlers, &o.coords, &o.rattlers)
                 });
                 match seen {
                     Some(u) => reached[u] += 1,
@@ -160,7 +164,7 @@ fn run_method(
                     && c.as_ref().is_some_and(|c| c.far.max_force < 1e-9 || p.method == Method::Paper);
                 let agree = c.as_ref().filter(|_| resolved).map(|c| {
                     let same =
-                        id.same(&c.far.coords, &c.far.jamming.rattlers, &reference.coords, &reference.jamming.rattlers);
+                        id.same(disks, &c.far.coords, &c.far.jamming.rattlers, &reference.coords, &reference.jamming.rattlers);
                     if !same {
                         eprintln!(
                             "  descent differs: {:?} mode, method ends {} E={:.6e} F={:.1e}, flow ends {} E={:.6e} F={:.1e}, max disp {:.2e}",
@@ -311,18 +315,24 @@ fn main() {
     }
     let wide = env("HYDRA_BENCH_WIDE", 4).max(1) as u64;
     let fast_wide = (wide > 1).then(|| run_method(&disks, &minima, &fast_params, wide * strings, 1).0);
-    let (paper, paper_raw) = run_method(&disks, &minima, &SearchParams::paper(), strings, 1);
-    let (paper2, _) = run_method(&disks, &minima, &SearchParams::paper(), strings, 2);
+    // One identity rule for every method and the comparison: fast mode's (model.md's unless
+    // `HYDRA_BENCH_FAST` sets `identity`).
+    let paper_params = SearchParams {
+        identity: fast_params.identity,
+        ..SearchParams::paper()
+    };
+    let (paper, paper_raw) = run_method(&disks, &minima, &paper_params, strings, 1);
+    let (paper2, _) = run_method(&disks, &minima, &paper_params, strings, 2);
 
     let per = |t: &Tally, n: usize| (t.string_evals + t.descent_evals) as f64 / n.max(1) as f64;
     // Re-found: paper's (seed 1) unique saddles that another run found too, per minimum; all of
     // them, and those that at least two of paper's strings reached.
-    let id = Identity::default();
+    let id = fast_params.identity;
     let refind = |other: &Tally| {
         let (mut all, mut all_hit, mut twice, mut twice_hit) = (0, 0, 0, 0);
         for (ps, fs) in paper.saddles.iter().zip(&other.saddles) {
             for (x, r, times) in ps {
-                let hit = usize::from(fs.iter().any(|(y, q, _)| id.same(x, r, y, q)));
+                let hit = usize::from(fs.iter().any(|(y, q, _)| id.same(&disks, x, r, y, q)));
                 all += 1;
                 all_hit += hit;
                 if *times >= 2 {

@@ -16,7 +16,6 @@ mod common;
 use anyhow::{bail, Context};
 use hydra_batch::explore::{characterise, MinimumState};
 use hydra_batch::model::{HertzDisks, Landscape};
-use hydra_batch::numerics::identity::Identity;
 use hydra_batch::numerics::linalg::spectrum;
 use rayon::prelude::*;
 use rusqlite::Connection;
@@ -97,10 +96,7 @@ fn run() -> anyhow::Result<()> {
     {
         bail!("{path}: edge {} is not of the paper's 19-disk system", e.id);
     }
-    let id = Identity::default();
-    let same = |a: &MinimumState, b: &MinimumState| {
-        id.same(&a.coords, &a.jamming.rattlers, &b.coords, &b.jamming.rattlers)
-    };
+    let same = |a: &MinimumState, b: &MinimumState| common::same_minimum(&disks, a, b);
     let t0 = Instant::now();
     let results: Vec<Checked> = edges
         .par_iter()

@@ -109,9 +109,8 @@ fn main() -> anyhow::Result<()> {
         ends.push(got);
     }
     // Where the two differ, which one ends where the accurate flow ends (from either side).
-    let id = hydra_batch::numerics::identity::Identity::default();
     let same = |a: &hydra_batch::explore::MinimumState, b: &hydra_batch::explore::MinimumState| {
-        id.same(&a.coords, &a.jamming.rattlers, &b.coords, &b.jamming.rattlers)
+        common::same_minimum(&disks, a, b)
     };
     let (mut agree, mut one_sided, mut right) = (0, 0, [0, 0]);
     for (k, (a, b)) in ends[0].iter().zip(&ends[1]).enumerate() {

@@ -7,6 +7,8 @@
 //! HYDRA_TUNE='{"hand_off":{"max_force":1e-3}}' HYDRA_TUNE_REF=target/paper-saddles.json \
 //!     cargo run --release --example tune
 //! ```
+//! Saddles are told apart by the parameters' identity rule (`HYDRA_TUNE='{"identity":
+//! {"floppy": "contacts"}}'` for the option), in the reference file and in the comparison.
 //! `HYDRA_TUNE_MINIMA` (3) and `HYDRA_TUNE_STRINGS` (32) set the sample; `HYDRA_TUNE_SEED` (1) the
 //! run seed of the strings; `HYDRA_TUNE_STORE=path.db` takes the first minima that the run in
 //! that store explored instead, their ids seeding the strings: with the job's seed and strings per
@@ -90,7 +92,7 @@ fn main() {
         trace(&disks, &minima[m], &p, slot);
         return;
     }
-    let id = Identity::default();
+    let id = p.identity;
     let t0 = Instant::now();
     let mut outcomes: BTreeMap<&str, (usize, u64)> = BTreeMap::new();
     let mut iters: BTreeMap<&str, Vec<u64>> = BTreeMap::new();
@@ -129,7 +131,10 @@ fn main() {
             if let (Outcome::Saddle, Some(s)) = (a.outcome, &a.saddle) {
                 verified += 1;
                 let (r, _) = jamming::rattlers(&disks, &s.coords);
-                match mine.iter().position(|(c, rc)| id.same(&s.coords, &r, c, rc)) {
+                match mine
+                    .iter()
+                    .position(|(c, rc)| id.same(&disks, &s.coords, &r, c, rc))
+                {
                     Some(i) => counts[i] += 1,
                     None => {
                         mine.push((s.coords.clone(), r));
@@ -174,7 +179,7 @@ fn main() {
         for (m, (theirs, ours)) in reference.iter().zip(&found).enumerate() {
             for (i, (c, r)) in theirs.iter().enumerate() {
                 total += 1;
-                let again = ours.iter().any(|(oc, or)| id.same(oc, or, c, r));
+                let again = ours.iter().any(|(oc, or)| id.same(&disks, oc, or, c, r));
                 if again {
                     hit += 1;
                 } else {

@@ -7,6 +7,7 @@
 
 use crate::explore::{Method, SearchParams};
 use crate::model::{HertzDisks, Landscape, MAX_DISKS};
+use crate::numerics::identity::{Floppy, IdentityRule};
 use crate::numerics::string::{batch_refused, images_refused};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -471,6 +472,13 @@ impl Job {
         positive(path, "params.negative_tol", p.negative_tol)?;
         positive(path, "params.reference_negative_tol", p.reference_negative_tol)?;
         positive(path, "params.identity.tol", p.identity.tol)?;
+        if p.identity.rule == IdentityRule::Reference && p.identity.floppy != Floppy::AllDisks {
+            return Err(field(
+                path,
+                "params.identity.floppy",
+                "applies to the max_displacement rule only (the reference rule takes every configuration without non-rattlers as new)",
+            ));
+        }
         let d = &p.descent;
         positive(path, "params.descent.push", d.push)?;
         positive(path, "params.descent.dt", d.dt)?;
@@ -551,6 +559,36 @@ mod tests {
         }
         assert!(strict_json(r#"{"a": 1} x"#).is_err(), "trailing characters");
         assert!(strict_json("").is_err());
+    }
+
+    #[test]
+    fn the_floppy_choice_is_read_and_refused_with_the_reference_rule() {
+        let identity = |json: &str| {
+            let text = format!(
+                r#"{{"name": "t", "seed": 1, "start": {{"random_seed": 1}}, "explored_minima": 1,
+                    "strings_per_minimum": 1, "method": "fast", "params": {{"identity": {json}}}}}"#
+            );
+            Job::parse(&text, "t.json").map(|job| job.params.identity)
+        };
+        assert_eq!(identity("{}").unwrap().floppy, Floppy::AllDisks);
+        let contacts = identity(r#"{"floppy": "contacts"}"#).unwrap();
+        assert_eq!(
+            (contacts.rule, contacts.floppy),
+            (IdentityRule::MaxDisplacement, Floppy::Contacts)
+        );
+        let e = identity(r#"{"rule": "reference", "floppy": "contacts"}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("params.identity.floppy") && e.contains("max_displacement"),
+            "{e}"
+        );
+        let e = identity(r#"{"floppy": "free"}"#).unwrap_err().to_string();
+        assert!(
+            e.contains("params.identity.floppy") && e.contains("contacts"),
+            "{e}"
+        );
+        assert!(identity(r#"{"rule": "reference"}"#).is_ok());
     }
 
     #[test]

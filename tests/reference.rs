@@ -45,7 +45,7 @@ fn rattlers(disks: &HertzDisks, x: &[f64]) -> Vec<bool> {
 
 /// model.md section 3, each configuration with its own rattlers.
 fn same(disks: &HertzDisks, a: &[f64], b: &[f64]) -> bool {
-    Identity::default().same(a, &rattlers(disks, a), b, &rattlers(disks, b))
+    Identity::default().same(disks, a, &rattlers(disks, a), b, &rattlers(disks, b))
 }
 
 fn start_minimum(disks: &HertzDisks) -> MinimumState {
@@ -463,7 +463,7 @@ fn match_reference(
 ) -> Option<usize> {
     let rx = rattlers(disks, x);
     refs.iter()
-        .position(|(y, ry, ey)| Identity::default().same(x, &rx, y, ry) && (e / ey - 1.0).abs() < 2e-4)
+        .position(|(y, ry, ey)| Identity::default().same(disks, x, &rx, y, ry) && (e / ey - 1.0).abs() < 2e-4)
 }
 
 /// Strings from the reference minimum, in parallel; the first string to reach each reference

@@ -6,9 +6,9 @@
 //! Jobs: tests/data/tiny.json (about 1.5 s), tests/data/small.json (about 5-10 s), jobs/demo.json
 //! (behind `#[ignore]`: `cargo test --test store -- --ignored demo`).
 //!
-//! Tests named `regression_*` guard defects found and fixed in src/ (see each doc comment);
-//! `bug_same_saddle_stored_twice` is ignored: it shows a known limitation of the identity rule (see its
-//! comment); run them with `cargo test --test store -- --ignored bug_`.
+//! Tests named `regression_*` guard defects found and fixed in src/ (see each doc comment).
+//! `floppy_contacts_stores_the_saddle_once` shows a limitation of model.md's identity rule (copies
+//! of a saddle without non-rattlers, differing only in free disks) and the option that avoids it.
 
 use hydra_batch::explore;
 use hydra_batch::job::Job;
@@ -2196,31 +2196,72 @@ fn regression_status_on_an_exhausted_store() {
     );
 }
 
-/// BUG (suspicious, physics side): at many refined saddles the rattler analysis marks all 19
-/// disks as rattlers (n_rattlers = 19), and then the identity rule ("when neither has a
-/// non-rattler, all disks are compared") compares the free rattlers' positions too; the same
-/// saddle reached by two strings with a free disk elsewhere is stored twice, with two edges. With
-/// seed 1 / random_seed 1, strings 0 and 5 of minimum 1 give saddles 1 and 4: energies equal to
-/// the bit (1.3644234346765934e-5), both n_rattlers 19, both edges 1 -> 2, coordinates equal but
-/// for disks 1, 8, 13, 14 (disk 13 moved 0.077). jobs/demo.json stores 10 saddles in 4 such groups.
+/// `params.identity.floppy = "contacts"` (`numerics::identity::Floppy`): a saddle without
+/// non-rattlers is compared on the disks that press on something, so copies that differ only in
+/// where free disks sit are stored once. Checked on the store's own saddles: under model.md's rule
+/// this case stores some pair that the option takes as one (else the case would not test it);
+/// under the option no two stored saddles are the same state, and the option is kept in the
+/// store's resolved job (what `resume` uses).
 #[test]
-#[ignore = "known limitation: model.md section 3 compares a configuration without non-rattlers on all disks, free disks included"]
-fn bug_same_saddle_stored_twice() {
+fn floppy_contacts_stores_the_saddle_once() {
+    use hydra_batch::numerics::identity::{Floppy, Identity};
+    use hydra_batch::numerics::jamming;
     let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("dup.json");
-    std::fs::write(
-        &job,
-        r#"{"name":"dup","seed":1,"start":{"random_seed":1},"explored_minima":1,"strings_per_minimum":6,"method":"fast"}"#,
-    )
-    .unwrap();
-    let db = init_store(dir.path(), &job, "dup.db");
-    ok(&["run", "--db", s(&db), "--workers", "2", "--quiet"]);
-    let twins = rows(
-        &open_ro(&db),
-        "SELECT a.id, b.id, a.energy, a.n_rattlers, b.n_rattlers FROM saddles a JOIN saddles b
-         ON a.energy = b.energy AND a.id < b.id",
+    let disks = HertzDisks::paper();
+    let contacts = Identity {
+        floppy: Floppy::Contacts,
+        ..Identity::default()
+    };
+    let same_pairs = |floppy: &str| {
+        let job = dir.path().join(format!("{floppy}.json"));
+        std::fs::write(
+            &job,
+            format!(
+                r#"{{"name":"dup","seed":1,"start":{{"random_seed":1}},"explored_minima":1,"strings_per_minimum":8,"method":"fast","params":{{"identity":{{"floppy":"{floppy}"}}}}}}"#
+            ),
+        )
+        .unwrap();
+        let db = init_store(dir.path(), &job, &format!("{floppy}.db"));
+        ok(&["run", "--db", s(&db), "--workers", "2", "--quiet"]);
+        let c = open_ro(&db);
+        let stored = rows(
+            &c,
+            "SELECT json_extract(resolved, '$.params.identity.floppy') FROM job",
+        );
+        assert_eq!(stored, [format!("'{floppy}'")], "the resolved job's identity");
+        let saddles: Vec<(i64, Vec<f64>)> = c
+            .prepare("SELECT id, coords FROM saddles ORDER BY id")
+            .unwrap()
+            .query_map([], |r| Ok((r.get(0)?, r.get::<_, String>(1)?)))
+            .unwrap()
+            .map(|r| {
+                let (id, text) = r.unwrap();
+                (id, serde_json::from_str(&text).unwrap())
+            })
+            .collect();
+        let rattlers: Vec<Vec<bool>> = saddles
+            .iter()
+            .map(|(_, x)| jamming::rattlers(&disks, x).0)
+            .collect();
+        let mut pairs = Vec::new();
+        for a in 0..saddles.len() {
+            for b in a + 1..saddles.len() {
+                if contacts.same(&disks, &saddles[b].1, &rattlers[b], &saddles[a].1, &rattlers[a]) {
+                    pairs.push((saddles[a].0, saddles[b].0));
+                }
+            }
+        }
+        pairs
+    };
+    assert!(
+        !same_pairs("all_disks").is_empty(),
+        "under model.md's rule the case stores no copies that the option would merge"
     );
-    assert!(twins.is_empty(), "saddles with bit-identical energies stored apart (id, id, energy, n_rattlers, n_rattlers): {twins:?}");
+    let left = same_pairs("contacts");
+    assert!(
+        left.is_empty(),
+        "saddles stored apart that are the same state: {left:?}"
+    );
 }
 
 /// BUG (suspicious): a job file that is a JSON array is read positionally (serde accepts a

@@ -55,6 +55,17 @@ pub fn reference_descent(disks: &HertzDisks, saddle: &[f64], mode: &[f64], sign:
     characterise(disks, if moved < 1e-3 { &polished.x } else { &flow.x })
 }
 
+/// Whether two minima are the same state by model.md's identity rule.
+pub fn same_minimum(disks: &HertzDisks, a: &MinimumState, b: &MinimumState) -> bool {
+    Identity::default().same(
+        disks,
+        &a.coords,
+        &a.jamming.rattlers,
+        &b.coords,
+        &b.jamming.rattlers,
+    )
+}
+
 /// The parameters of `method` for `disks` disks with the JSON object in the environment variable
 /// `var` (if set) laid over them by the job file's rule ([`hydra_batch::job::method_params`]):
 /// `{"descent": {"polish": false}}` changes that field alone.

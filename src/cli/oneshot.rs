@@ -264,7 +264,8 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
         let s = a.saddle.as_ref().expect("a saddle outcome has a saddle");
         let found = unique.iter().position(|&u| {
             let t = attempts[u].saddle.as_ref().expect("saddle");
-            p.identity.same(&s.coords, &s.rattlers, &t.coords, &t.rattlers)
+            p.identity
+                .same(disks, &s.coords, &s.rattlers, &t.coords, &t.rattlers)
         });
         match found {
             Some(id) => owner[k] = Some(id),
@@ -315,7 +316,7 @@ pub fn saddles(args: SaddlesArgs) -> Result<(), CliError> {
                     &mut v,
                     json!({
                         "far_minimum": far,
-                        "far_is_start": p.identity.same(&c.far.coords, &c.far.jamming.rattlers, &start.coords, &start.jamming.rattlers),
+                        "far_is_start": p.identity.same(disks, &c.far.coords, &c.far.jamming.rattlers, &start.coords, &start.jamming.rattlers),
                         "barrier_backward": s.energy - c.far.energy,
                         "near_is_start": c.near_is_start,
                         "near_minimum_energy": c.near.energy,

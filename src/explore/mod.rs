@@ -435,7 +435,7 @@ pub fn run_string(
             let (climbing_rattlers, _) = jamming::rattlers(disks, &climbing);
             let near = run.stop == StringStop::HandedOff
                 || p.identity
-                    .same(&refined.x, &rattlers, &climbing, &climbing_rattlers);
+                    .same(disks, &refined.x, &rattlers, &climbing, &climbing_rattlers);
             if !refined.converged || !near || !in_box(disks)(&refined.x) {
                 tracing::debug!(
                     string,
@@ -877,6 +877,7 @@ pub fn connect(
     }
     let near_is_start = (near_home && !start_disks.is_empty())
         || p.identity.same(
+            disks,
             &near.coords,
             &near.jamming.rattlers,
             &start.coords,

@@ -563,6 +563,25 @@ impl HertzDisks {
         Contacts { pairs, walls }
     }
 
+    /// Which disks press on another disk or a wall with a force above `min_force`: a pair's
+    /// `kappa delta^(5/4)`, a wall's `kappa w`.
+    pub fn bearing(&self, x: &[f64], min_force: f64) -> Vec<bool> {
+        let mut out = vec![false; self.radii.len()];
+        self.for_each_overlap(x, |i, j, _, _, r2, s| {
+            let delta = s - r2.sqrt();
+            if self.kappa * delta * quarter(delta) > min_force {
+                out[i] = true;
+                out[j] = true;
+            }
+        });
+        self.for_each_wall(x, |i, _, _, w| {
+            if self.kappa * w > min_force {
+                out[i] = true;
+            }
+        });
+        out
+    }
+
     /// Unit vector from j to i and the distance, with the coincident-centre convention.
     #[inline]
     fn direction(dx: f64, dy: f64, r2: f64) -> (f64, f64, f64) {

@@ -1,6 +1,8 @@
 //! When two configurations are the same state (paper eqn 7, model.md section 3). One rule for
 //! minima and saddles.
 
+use crate::model::HertzDisks;
+
 /// Which comparison to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -16,11 +18,42 @@ pub enum IdentityRule {
     Reference,
 }
 
+/// What [`IdentityRule::MaxDisplacement`] compares when neither configuration has a
+/// non-rattler.
+///
+/// At a saddle a contact is breaking, so a disk often has only 2 contacts; the recursive rattler
+/// rule removes it, its neighbours fall below 3, and the removal runs through the whole packing
+/// (18% of the paper job's stored saddles have all 19 disks as rattlers). Such a saddle still has
+/// a force network: only the disks that touch nothing are free. Compared on all disks, two
+/// strings that reach the same saddle with a free disk in another place give two saddles with
+/// energies equal to 12 digits or more and the same edge (the README's *Identity* paragraph has a
+/// query that finds them in a store).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Floppy {
+    /// model.md's rule: all disks.
+    #[default]
+    AllDisks,
+    /// The disks that press on another disk or a wall with a force above [`BEARING_FORCE`] in
+    /// either configuration (all disks when none does): a free disk's place does not make
+    /// another saddle.
+    Contacts,
+}
+
+/// The contact force below which [`Floppy::Contacts`] takes a disk as free: 10 times the
+/// largest force left at refined states (1e-12). Free disks that end a descent or a refinement
+/// just grazing a neighbour or a wall press with forces of 1e-13 and below; at the paper job's
+/// saddles every other contact presses with 1e-9 or more.
+pub const BEARING_FORCE: f64 = 1e-11;
+
 /// The identity rule with its tolerance (1e-4 in the paper).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Identity {
     pub rule: IdentityRule,
     pub tol: f64,
+    /// Absent from stores made before it existed, which resume with model.md's rule.
+    #[serde(default)]
+    pub floppy: Floppy,
 }
 
 impl Default for Identity {
@@ -28,6 +61,7 @@ impl Default for Identity {
         Self {
             rule: IdentityRule::MaxDisplacement,
             tol: 1e-4,
+            floppy: Floppy::AllDisks,
         }
     }
 }
@@ -40,14 +74,40 @@ fn disp2(a: &[f64], b: &[f64], i: usize) -> f64 {
 
 impl Identity {
     /// Whether the `new` configuration (with its rattler mask) is the same state as the `known`
-    /// one. The reference rule is not symmetric, hence the names.
-    pub fn same(&self, new: &[f64], new_rattlers: &[bool], known: &[f64], known_rattlers: &[bool]) -> bool {
+    /// one, both of `disks`. The reference rule is not symmetric, hence the names.
+    pub fn same(
+        &self,
+        disks: &HertzDisks,
+        new: &[f64],
+        new_rattlers: &[bool],
+        known: &[f64],
+        known_rattlers: &[bool],
+    ) -> bool {
         let n = new.len() / 2;
         match self.rule {
             IdentityRule::MaxDisplacement => {
-                let any = (0..n).any(|i| !new_rattlers[i] || !known_rattlers[i]);
+                if (0..n).any(|i| !new_rattlers[i] || !known_rattlers[i]) {
+                    return (0..n)
+                        .filter(|&i| !new_rattlers[i] || !known_rattlers[i])
+                        .all(|i| disp2(new, known, i) < self.tol);
+                }
+                let compared = match self.floppy {
+                    Floppy::AllDisks => vec![true; n],
+                    Floppy::Contacts => {
+                        let (a, b) = (
+                            disks.bearing(new, BEARING_FORCE),
+                            disks.bearing(known, BEARING_FORCE),
+                        );
+                        let pressed: Vec<bool> = a.iter().zip(&b).map(|(p, q)| p | q).collect();
+                        if pressed.contains(&true) {
+                            pressed
+                        } else {
+                            vec![true; n]
+                        }
+                    }
+                };
                 (0..n)
-                    .filter(|&i| !any || !new_rattlers[i] || !known_rattlers[i])
+                    .filter(|&i| compared[i])
                     .all(|i| disp2(new, known, i) < self.tol)
             }
             IdentityRule::Reference => {
@@ -68,5 +128,106 @@ impl Identity {
         (0..new.len() / 2)
             .map(|i| disp2(new, known, i))
             .fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::numerics::jamming;
+
+    /// Three disks of radius 0.1 in the unit box: 0 and 1 press on each other (overlap 0.01),
+    /// 2 touches nothing. Each has fewer than 3 contacts, so all three are rattlers.
+    fn system() -> (HertzDisks, Vec<f64>) {
+        let disks = HertzDisks::new(vec![0.1; 3], 1.0, 1.0, 1.0).unwrap();
+        (disks, vec![0.3, 0.5, 0.49, 0.5, 0.8, 0.8])
+    }
+
+    fn same(rule: Identity, disks: &HertzDisks, a: &[f64], b: &[f64]) -> bool {
+        let (ra, _) = jamming::rattlers(disks, a);
+        let (rb, _) = jamming::rattlers(disks, b);
+        assert!(ra.iter().chain(&rb).all(|&r| r), "the cases are floppy");
+        rule.same(disks, a, &ra, b, &rb)
+    }
+
+    fn with(floppy: Floppy) -> Identity {
+        Identity {
+            floppy,
+            ..Identity::default()
+        }
+    }
+
+    #[test]
+    fn floppy_configurations_compare_all_disks_or_the_pressed_ones() {
+        let (disks, a) = system();
+        let mut free_moved = a.clone();
+        free_moved[5] = 0.6;
+        assert!(!same(with(Floppy::AllDisks), &disks, &a, &free_moved));
+        assert!(same(with(Floppy::Contacts), &disks, &a, &free_moved));
+        // A pressed disk that moves by 0.02 (still pressing) makes another state under both.
+        let mut pressed_moved = a.clone();
+        pressed_moved[1] = 0.52;
+        for floppy in [Floppy::AllDisks, Floppy::Contacts] {
+            assert!(!same(with(floppy), &disks, &a, &pressed_moved), "{floppy:?}");
+            assert!(same(with(floppy), &disks, &a, &a), "{floppy:?}");
+        }
+    }
+
+    #[test]
+    fn a_disk_that_only_grazes_is_free_and_one_that_presses_is_not() {
+        let (disks, a) = system();
+        // Disk 2 against the left wall with w = 1e-13 (force 1e-13), then w = 1e-10.
+        let at_wall = |w: f64| {
+            let mut x = a.clone();
+            x[4] = 0.1 - w;
+            x
+        };
+        assert_eq!(disks.bearing(&at_wall(1e-13), BEARING_FORCE), [true, true, false]);
+        assert_eq!(disks.bearing(&at_wall(1e-10), BEARING_FORCE), [true, true, true]);
+        let contacts = with(Floppy::Contacts);
+        assert!(same(contacts, &disks, &a, &at_wall(1e-13)));
+        assert!(!same(contacts, &disks, &a, &at_wall(1e-10)));
+        // A pair's force is kappa delta^(5/4): delta = 1e-8 presses with 1e-10, 1e-10 with 3e-13.
+        let pair = |delta: f64| vec![0.3, 0.5, 0.5 - delta, 0.5, 0.8, 0.8];
+        assert_eq!(disks.bearing(&pair(1e-8), BEARING_FORCE), [true, true, false]);
+        assert_eq!(disks.bearing(&pair(1e-10), BEARING_FORCE), [false; 3]);
+    }
+
+    #[test]
+    fn without_a_pressed_disk_all_disks_are_compared() {
+        let (disks, _) = system();
+        let apart = vec![0.2, 0.2, 0.5, 0.5, 0.8, 0.8];
+        let mut moved = apart.clone();
+        moved[5] = 0.7;
+        for floppy in [Floppy::AllDisks, Floppy::Contacts] {
+            assert!(!same(with(floppy), &disks, &apart, &moved), "{floppy:?}");
+            assert!(same(with(floppy), &disks, &apart, &apart), "{floppy:?}");
+        }
+    }
+
+    #[test]
+    fn the_floppy_choice_leaves_other_comparisons_alone() {
+        let (disks, a) = system();
+        let mut b = a.clone();
+        b[5] = 0.6;
+        // Disk 0 a non-rattler in one of them: only it is compared, whatever the choice.
+        let (mut ra, rb) = (vec![true; 3], vec![true; 3]);
+        ra[0] = false;
+        for floppy in [Floppy::AllDisks, Floppy::Contacts] {
+            assert!(with(floppy).same(&disks, &a, &ra, &b, &rb), "{floppy:?}");
+        }
+        // The reference rule: a configuration without non-rattlers is always new.
+        let reference = Identity {
+            rule: IdentityRule::Reference,
+            ..Identity::default()
+        };
+        assert!(!reference.same(&disks, &a, &rb, &a, &rb));
+    }
+
+    #[test]
+    fn stores_from_before_the_choice_read_as_model_md_rule() {
+        let old: Identity = serde_json::from_str(r#"{"rule": "max_displacement", "tol": 1e-4}"#).unwrap();
+        assert_eq!(old, Identity::default());
+        assert_eq!(old.floppy, Floppy::AllDisks);
     }
 }

@@ -299,7 +299,7 @@ fn explore_loop(
                     .find(|t| {
                         params
                             .identity
-                            .same(&s.coords, &s.rattlers, &t.coords, &t.rattlers)
+                            .same(disks, &s.coords, &s.rattlers, &t.coords, &t.rattlers)
                     })
                     .map(|t| t.id);
                 row.saddle = Some(found.unwrap_or_else(|| {
@@ -347,7 +347,7 @@ fn explore_loop(
                 .find(|m| {
                     params
                         .identity
-                        .same(&far.coords, &far.jamming.rattlers, &m.coords, &m.rattlers)
+                        .same(disks, &far.coords, &far.jamming.rattlers, &m.coords, &m.rattlers)
                 })
                 .map(|m| (m.id, m.energy));
             let (to, to_energy) = match found {
@@ -491,7 +491,9 @@ pub fn random_minima(job: &Job, disks: &HertzDisks, seed: u64, count: u64) -> (V
         let duplicate = rows.iter().any(|row| {
             let mut mask = vec![false; row.coords.len() / 2];
             row.rattlers.iter().for_each(|&i| mask[i] = true);
-            job.params.identity.same(&state.coords, r, &row.coords, &mask)
+            job.params
+                .identity
+                .same(disks, &state.coords, r, &row.coords, &mask)
         });
         if duplicate {
             continue;
