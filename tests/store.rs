@@ -2198,9 +2198,12 @@ fn regression_status_on_an_exhausted_store() {
 
 /// `params.identity.floppy = "contacts"` (`numerics::identity::Floppy`): a saddle without
 /// non-rattlers is compared on the disks that press on something, so copies that differ only in
-/// where free disks sit are stored once. Checked on the store's own saddles: under model.md's rule
-/// this case stores some pair that the option takes as one (else the case would not test it);
-/// under the option no two stored saddles are the same state, and the option is kept in the
+/// where free disks sit are stored once. The same strings under both rules (the same two minima
+/// explored, the same seeds; three saddles without non-rattlers at distinct energies, one of them
+/// in three copies under model.md's rule): under model.md's rule the README's query finds copies with the same edge and energies
+/// equal to 12 digits, and the library's rule would merge some stored pairs (else the case would
+/// not test the option); under the option neither finds any, every saddle of the other store
+/// keeps its energy here (to 1e-12: nothing merged that differs), and the option is kept in the
 /// store's resolved job (what `resume` uses).
 #[test]
 fn floppy_contacts_stores_the_saddle_once() {
@@ -2212,12 +2215,13 @@ fn floppy_contacts_stores_the_saddle_once() {
         floppy: Floppy::Contacts,
         ..Identity::default()
     };
-    let same_pairs = |floppy: &str| {
+    // (pairs of stored saddles that the option takes as one, the README's query, energies)
+    let run = |floppy: &str| {
         let job = dir.path().join(format!("{floppy}.json"));
         std::fs::write(
             &job,
             format!(
-                r#"{{"name":"dup","seed":1,"start":{{"random_seed":1}},"explored_minima":1,"strings_per_minimum":8,"method":"fast","params":{{"identity":{{"floppy":"{floppy}"}}}}}}"#
+                r#"{{"name":"dup","seed":1,"start":{{"random_seed":1}},"explored_minima":2,"strings_per_minimum":12,"method":"fast","params":{{"identity":{{"floppy":"{floppy}"}}}}}}"#
             ),
         )
         .unwrap();
@@ -2229,39 +2233,54 @@ fn floppy_contacts_stores_the_saddle_once() {
             "SELECT json_extract(resolved, '$.params.identity.floppy') FROM job",
         );
         assert_eq!(stored, [format!("'{floppy}'")], "the resolved job's identity");
-        let saddles: Vec<(i64, Vec<f64>)> = c
-            .prepare("SELECT id, coords FROM saddles ORDER BY id")
+        let saddles: Vec<(i64, f64, Vec<f64>)> = c
+            .prepare("SELECT id, energy, coords FROM saddles ORDER BY id")
             .unwrap()
-            .query_map([], |r| Ok((r.get(0)?, r.get::<_, String>(1)?)))
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get::<_, String>(2)?)))
             .unwrap()
             .map(|r| {
-                let (id, text) = r.unwrap();
-                (id, serde_json::from_str(&text).unwrap())
+                let (id, e, text) = r.unwrap();
+                (id, e, serde_json::from_str(&text).unwrap())
             })
             .collect();
         let rattlers: Vec<Vec<bool>> = saddles
             .iter()
-            .map(|(_, x)| jamming::rattlers(&disks, x).0)
+            .map(|(_, _, x)| jamming::rattlers(&disks, x).0)
             .collect();
         let mut pairs = Vec::new();
         for a in 0..saddles.len() {
             for b in a + 1..saddles.len() {
-                if contacts.same(&disks, &saddles[b].1, &rattlers[b], &saddles[a].1, &rattlers[a]) {
+                if contacts.same(&disks, &saddles[b].2, &rattlers[b], &saddles[a].2, &rattlers[a]) {
                     pairs.push((saddles[a].0, saddles[b].0));
                 }
             }
         }
-        pairs
+        let copies = rows(
+            &c,
+            "SELECT e.from_minimum, e.to_minimum, printf('%.12e', s.energy) AS energy, count(*) AS copies
+             FROM edges e JOIN saddles s ON s.id = e.saddle
+             WHERE s.n_rattlers = json_array_length(s.coords) / 2
+             GROUP BY 1, 2, 3 HAVING copies > 1",
+        );
+        (pairs, copies, saddles.iter().map(|s| s.1).collect::<Vec<f64>>())
     };
+    let (pairs, copies, all_energies) = run("all_disks");
     assert!(
-        !same_pairs("all_disks").is_empty(),
-        "under model.md's rule the case stores no copies that the option would merge"
+        !pairs.is_empty() && !copies.is_empty(),
+        "under model.md's rule the case stores no copies: {pairs:?}, {copies:?}"
     );
-    let left = same_pairs("contacts");
+    let (pairs, copies, energies) = run("contacts");
     assert!(
-        left.is_empty(),
-        "saddles stored apart that are the same state: {left:?}"
+        pairs.is_empty(),
+        "saddles stored apart that are the same state: {pairs:?}"
     );
+    assert!(copies.is_empty(), "copies on one edge: {copies:?}");
+    for e in all_energies {
+        assert!(
+            energies.iter().any(|f| ((f - e) / e).abs() < 1e-12),
+            "a saddle at E = {e:e} was merged into another: {energies:?}"
+        );
+    }
 }
 
 /// BUG (suspicious): a job file that is a JSON array is read positionally (serde accepts a

@@ -35,8 +35,10 @@ pub enum Floppy {
     #[default]
     AllDisks,
     /// The disks that press on another disk or a wall with a force above [`BEARING_FORCE`] in
-    /// either configuration (all disks when none does): a free disk's place does not make
-    /// another saddle.
+    /// either configuration, and any disk with a non-finite coordinate (all disks when none
+    /// presses): a free disk's place does not make another saddle. Like the rest of the rule it
+    /// applies to every comparison of the run: saddles, minima, the near side of a descent and
+    /// the refined saddle against its climbing image.
     Contacts,
 }
 
@@ -48,6 +50,7 @@ pub const BEARING_FORCE: f64 = 1e-11;
 
 /// The identity rule with its tolerance (1e-4 in the paper).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Identity {
     pub rule: IdentityRule,
     pub tol: f64,
@@ -98,11 +101,16 @@ impl Identity {
                             disks.bearing(new, BEARING_FORCE),
                             disks.bearing(known, BEARING_FORCE),
                         );
-                        let pressed: Vec<bool> = a.iter().zip(&b).map(|(p, q)| p | q).collect();
-                        if pressed.contains(&true) {
-                            pressed
-                        } else {
+                        if !a.iter().chain(&b).any(|&p| p) {
                             vec![true; n]
+                        } else {
+                            // (A NaN coordinate fails every overlap test: compared, it is never
+                            // the same.)
+                            let finite =
+                                |x: &[f64], i: usize| x[2 * i].is_finite() && x[2 * i + 1].is_finite();
+                            (0..n)
+                                .map(|i| a[i] || b[i] || !finite(new, i) || !finite(known, i))
+                                .collect()
                         }
                     }
                 };
@@ -187,6 +195,10 @@ mod tests {
         let contacts = with(Floppy::Contacts);
         assert!(same(contacts, &disks, &a, &at_wall(1e-13)));
         assert!(!same(contacts, &disks, &a, &at_wall(1e-10)));
+        assert!(
+            !same(contacts, &disks, &at_wall(1e-10), &a),
+            "pressed in `new` only"
+        );
         // A pair's force is kappa delta^(5/4): delta = 1e-8 presses with 1e-10, 1e-10 with 3e-13.
         let pair = |delta: f64| vec![0.3, 0.5, 0.5 - delta, 0.5, 0.8, 0.8];
         assert_eq!(disks.bearing(&pair(1e-8), BEARING_FORCE), [true, true, false]);
@@ -206,15 +218,27 @@ mod tests {
     }
 
     #[test]
-    fn the_floppy_choice_leaves_other_comparisons_alone() {
+    fn a_free_disk_with_a_non_finite_coordinate_is_never_the_same() {
         let (disks, a) = system();
         let mut b = a.clone();
-        b[5] = 0.6;
-        // Disk 0 a non-rattler in one of them: only it is compared, whatever the choice.
+        b[4] = f64::NAN;
+        let all = vec![true; 3];
+        assert!(!with(Floppy::Contacts).same(&disks, &a, &all, &b, &all));
+        assert!(!with(Floppy::Contacts).same(&disks, &b, &all, &a, &all));
+    }
+
+    #[test]
+    fn the_floppy_choice_leaves_other_comparisons_alone() {
+        let (disks, a) = system();
+        // The pressed disk 1 moves by 0.05: with disk 0 a non-rattler in one of them, only disk
+        // 0 is compared, whatever the choice; without, the pressed disk 1 is.
+        let mut b = a.clone();
+        b[3] = 0.55;
         let (mut ra, rb) = (vec![true; 3], vec![true; 3]);
         ra[0] = false;
         for floppy in [Floppy::AllDisks, Floppy::Contacts] {
             assert!(with(floppy).same(&disks, &a, &ra, &b, &rb), "{floppy:?}");
+            assert!(!with(floppy).same(&disks, &a, &rb, &b, &rb), "{floppy:?}");
         }
         // The reference rule: a configuration without non-rattlers is always new.
         let reference = Identity {
