@@ -75,6 +75,20 @@ fn disp2(a: &[f64], b: &[f64], i: usize) -> f64 {
     dx * dx + dy * dy
 }
 
+/// [`Floppy::Contacts`]'s disks to compare: those pressing in `a` or `b` and those with a
+/// non-finite coordinate (which fails every overlap test; compared, it is never the same), or
+/// all disks when none presses.
+fn pressed(disks: &HertzDisks, a: &[f64], b: &[f64]) -> Vec<bool> {
+    let (pa, pb) = (disks.bearing(a, BEARING_FORCE), disks.bearing(b, BEARING_FORCE));
+    if !pa.iter().chain(&pb).any(|&p| p) {
+        return vec![true; pa.len()];
+    }
+    let finite = |x: &[f64], i: usize| x[2 * i].is_finite() && x[2 * i + 1].is_finite();
+    (0..pa.len())
+        .map(|i| pa[i] || pb[i] || !finite(a, i) || !finite(b, i))
+        .collect()
+}
+
 impl Identity {
     /// Whether the `new` configuration (with its rattler mask) is the same state as the `known`
     /// one, both of `disks`. The reference rule is not symmetric, hence the names.
@@ -96,23 +110,7 @@ impl Identity {
                 }
                 let compared = match self.floppy {
                     Floppy::AllDisks => vec![true; n],
-                    Floppy::Contacts => {
-                        let (a, b) = (
-                            disks.bearing(new, BEARING_FORCE),
-                            disks.bearing(known, BEARING_FORCE),
-                        );
-                        if !a.iter().chain(&b).any(|&p| p) {
-                            vec![true; n]
-                        } else {
-                            // (A NaN coordinate fails every overlap test: compared, it is never
-                            // the same.)
-                            let finite =
-                                |x: &[f64], i: usize| x[2 * i].is_finite() && x[2 * i + 1].is_finite();
-                            (0..n)
-                                .map(|i| a[i] || b[i] || !finite(new, i) || !finite(known, i))
-                                .collect()
-                        }
-                    }
+                    Floppy::Contacts => pressed(disks, new, known),
                 };
                 (0..n)
                     .filter(|&i| compared[i])
@@ -165,6 +163,14 @@ mod tests {
         }
     }
 
+    /// Under both choices: `a` is itself, and `b` is another state.
+    fn apart_under_both(disks: &HertzDisks, a: &[f64], b: &[f64]) {
+        for floppy in [Floppy::AllDisks, Floppy::Contacts] {
+            assert!(!same(with(floppy), disks, a, b), "{floppy:?}");
+            assert!(same(with(floppy), disks, a, a), "{floppy:?}");
+        }
+    }
+
     #[test]
     fn floppy_configurations_compare_all_disks_or_the_pressed_ones() {
         let (disks, a) = system();
@@ -175,10 +181,7 @@ mod tests {
         // A pressed disk that moves by 0.02 (still pressing) makes another state under both.
         let mut pressed_moved = a.clone();
         pressed_moved[1] = 0.52;
-        for floppy in [Floppy::AllDisks, Floppy::Contacts] {
-            assert!(!same(with(floppy), &disks, &a, &pressed_moved), "{floppy:?}");
-            assert!(same(with(floppy), &disks, &a, &a), "{floppy:?}");
-        }
+        apart_under_both(&disks, &a, &pressed_moved);
     }
 
     #[test]
@@ -211,10 +214,7 @@ mod tests {
         let apart = vec![0.2, 0.2, 0.5, 0.5, 0.8, 0.8];
         let mut moved = apart.clone();
         moved[5] = 0.7;
-        for floppy in [Floppy::AllDisks, Floppy::Contacts] {
-            assert!(!same(with(floppy), &disks, &apart, &moved), "{floppy:?}");
-            assert!(same(with(floppy), &disks, &apart, &apart), "{floppy:?}");
-        }
+        apart_under_both(&disks, &apart, &moved);
     }
 
     #[test]
