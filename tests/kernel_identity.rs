@@ -575,6 +575,33 @@ fn bit_identical_every_style() {
     }
 }
 
+/// `presses` (one disk's pairs, `O(N)`) is entry `i` of `bearing` (the pair search, the cell
+/// list from 96 disks on) at every threshold, on every size, style and decoration.
+#[test]
+fn presses_is_bearings_entry() {
+    let mut pressing = [0usize; 2];
+    for &n in &SIZES {
+        let d = system(n);
+        for style in 0..8 {
+            for extras in 0..16 {
+                let x = configuration(&d, style, extras, 77 + u64::from(extras));
+                for min_force in [0.0, 1e-11, 1e-4] {
+                    let all = d.bearing(&x, min_force);
+                    for (i, &b) in all.iter().enumerate() {
+                        assert_eq!(
+                            d.presses(&x, i, min_force),
+                            b,
+                            "n {n} style {style} extras {extras} disk {i} min_force {min_force}"
+                        );
+                        pressing[usize::from(b)] += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(pressing.iter().all(|&k| k > 1000), "{pressing:?}");
+}
+
 /// Every disk on one point, and every disk at the same NaN.
 #[test]
 fn bit_identical_degenerate() {

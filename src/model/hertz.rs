@@ -582,6 +582,28 @@ impl HertzDisks {
         out
     }
 
+    /// Whether disk `i` presses on another disk or a wall with a force above `min_force`: entry
+    /// `i` of [`bearing`](Self::bearing), by a scan of `i`'s pairs alone (`O(N)`), for a caller
+    /// that asks about a few disks.
+    pub fn presses(&self, x: &[f64], i: usize, min_force: f64) -> bool {
+        let force = |delta: f64| self.kappa * delta * quarter(delta);
+        // (The operations of the pair search, with the lower index first.)
+        let pair = |j: usize| {
+            let (a, b) = (i.min(j), i.max(j));
+            let (dx, dy) = (x[2 * a] - x[2 * b], x[2 * a + 1] - x[2 * b + 1]);
+            let (r2, s) = (dx * dx + dy * dy, (self.radii[a] + 0.0) + self.radii[b]);
+            r2 < s * s && force(s - r2.sqrt()) > min_force
+        };
+        let r = self.radii[i];
+        let wall = [(x[2 * i], self.lx), (x[2 * i + 1], self.ly)]
+            .into_iter()
+            .any(|(q, side)| {
+                let (low, high) = (r - q, r - (side - q));
+                (low > 0.0 && self.kappa * low > min_force) || (high > 0.0 && self.kappa * high > min_force)
+            });
+        wall || (0..self.radii.len()).any(|j| j != i && pair(j))
+    }
+
     /// Unit vector from j to i and the distance, with the coincident-centre convention.
     #[inline]
     fn direction(dx: f64, dy: f64, r2: f64) -> (f64, f64, f64) {

@@ -75,18 +75,37 @@ fn disp2(a: &[f64], b: &[f64], i: usize) -> f64 {
     dx * dx + dy * dy
 }
 
-/// [`Floppy::Contacts`]'s disks to compare: those pressing in `a` or `b` and those with a
-/// non-finite coordinate (which fails every overlap test; compared, it is never the same), or
-/// all disks when none presses.
-fn pressed(disks: &HertzDisks, a: &[f64], b: &[f64]) -> Vec<bool> {
-    let (pa, pb) = (disks.bearing(a, BEARING_FORCE), disks.bearing(b, BEARING_FORCE));
-    if !pa.iter().chain(&pb).any(|&p| p) {
-        return vec![true; pa.len()];
+/// Whether disk `i` moved by less than `sqrt(tol)` (false for a non-finite coordinate).
+fn stayed(a: &[f64], b: &[f64], i: usize, tol: f64) -> bool {
+    disp2(a, b, i) < tol
+}
+
+fn finite(x: &[f64], i: usize) -> bool {
+    x[2 * i].is_finite() && x[2 * i + 1].is_finite()
+}
+
+/// [`Floppy::Contacts`]: the disks compared are those pressing in `a` or `b` and those with a
+/// non-finite coordinate (which fails every overlap test; compared, it is never the same), or all
+/// disks when none presses. Decided from the disks that moved by `sqrt(tol)` or more (a
+/// non-finite one among them): the same when none did; otherwise the same only when all of them
+/// are finite and free in both and some other disk presses. So two different states cost a scan
+/// of the first moved disk's pairs, not a pair search of both (the runner compares each new
+/// state with every known one).
+fn same_pressed(disks: &HertzDisks, a: &[f64], b: &[f64], tol: f64) -> bool {
+    let n = a.len() / 2;
+    let moved: Vec<usize> = (0..n).filter(|&i| !stayed(a, b, i, tol)).collect();
+    if moved.is_empty() {
+        return true;
     }
-    let finite = |x: &[f64], i: usize| x[2 * i].is_finite() && x[2 * i + 1].is_finite();
-    (0..pa.len())
-        .map(|i| pa[i] || pb[i] || !finite(a, i) || !finite(b, i))
-        .collect()
+    let free = |i: usize| {
+        finite(a, i)
+            && finite(b, i)
+            && !disks.presses(a, i, BEARING_FORCE)
+            && !disks.presses(b, i, BEARING_FORCE)
+    };
+    moved.into_iter().all(free)
+        && (disks.bearing(a, BEARING_FORCE).contains(&true)
+            || disks.bearing(b, BEARING_FORCE).contains(&true))
 }
 
 impl Identity {
@@ -106,15 +125,12 @@ impl Identity {
                 if (0..n).any(|i| !new_rattlers[i] || !known_rattlers[i]) {
                     return (0..n)
                         .filter(|&i| !new_rattlers[i] || !known_rattlers[i])
-                        .all(|i| disp2(new, known, i) < self.tol);
+                        .all(|i| stayed(new, known, i, self.tol));
                 }
-                let compared = match self.floppy {
-                    Floppy::AllDisks => vec![true; n],
-                    Floppy::Contacts => pressed(disks, new, known),
-                };
-                (0..n)
-                    .filter(|&i| compared[i])
-                    .all(|i| disp2(new, known, i) < self.tol)
+                match self.floppy {
+                    Floppy::AllDisks => (0..n).all(|i| stayed(new, known, i, self.tol)),
+                    Floppy::Contacts => same_pressed(disks, new, known, self.tol),
+                }
             }
             IdentityRule::Reference => {
                 if new_rattlers.iter().all(|&r| r) {
@@ -246,6 +262,67 @@ mod tests {
             ..Identity::default()
         };
         assert!(!reference.same(&disks, &a, &rb, &a, &rb));
+    }
+
+    /// [`Floppy::Contacts`] as its doc states it: compare the disks pressing in either state and
+    /// the non-finite ones, or all disks when none presses.
+    fn same_by_definition(disks: &HertzDisks, a: &[f64], b: &[f64], tol: f64) -> bool {
+        let (pa, pb) = (disks.bearing(a, BEARING_FORCE), disks.bearing(b, BEARING_FORCE));
+        let none = !pa.iter().chain(&pb).any(|&p| p);
+        (0..a.len() / 2)
+            .filter(|&i| none || pa[i] || pb[i] || !finite(a, i) || !finite(b, i))
+            .all(|i| stayed(a, b, i, tol))
+    }
+
+    /// The shortcut from the moved disks decides as the definition does, on random pairs of
+    /// states (each disk kept, nudged below `sqrt(tol)`, moved, or NaN) of the paper's disks in
+    /// the box, the paper's disks over 1.5 times the box, and 19 disks of radius 0.02 (often
+    /// touching nothing). Each way the decision can go is taken many times, the shortcut's last
+    /// test included.
+    #[test]
+    fn contacts_decide_as_their_definition_on_random_pairs() {
+        use rand::{Rng, SeedableRng};
+        let paper = HertzDisks::paper();
+        let small = HertzDisks::new(vec![0.02; 19], 1.0, 1.0, 1.0).unwrap();
+        let rule = with(Floppy::Contacts);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // [same, apart because a moved disk presses or is NaN, apart because nothing presses,
+        // same although a free disk moved]
+        let mut seen = [0; 4];
+        for case in 0..30_000 {
+            let (disks, spread) = match case % 3 {
+                0 => (&paper, 1.0),
+                1 => (&paper, 1.5),
+                _ => (&small, 1.0),
+            };
+            let a: Vec<f64> = (0..38).map(|_| spread * rng.gen::<f64>()).collect();
+            let mut b = a.clone();
+            for i in 0..19 {
+                let step = match rng.gen_range(0..10) {
+                    0..=5 => 0.0,
+                    6 | 7 => 1e-3,
+                    8 => 0.05,
+                    _ if case % 50 == 0 => f64::NAN,
+                    _ => 0.0,
+                };
+                b[2 * i] += step;
+            }
+            let all = vec![true; 19];
+            for (x, y) in [(&a, &b), (&b, &a)] {
+                let expected = same_by_definition(disks, x, y, rule.tol);
+                assert_eq!(rule.same(disks, x, &all, y, &all), expected, "case {case}");
+                let moved = (0..19).any(|i| !stayed(x, y, i, rule.tol));
+                let presses = disks.bearing(x, BEARING_FORCE).contains(&true)
+                    || disks.bearing(y, BEARING_FORCE).contains(&true);
+                seen[match (expected, moved, presses) {
+                    (true, false, _) => 0,
+                    (false, _, true) => 1,
+                    (false, _, false) => 2,
+                    (true, true, _) => 3,
+                }] += 1;
+            }
+        }
+        assert!(seen.iter().all(|&k| k >= 100), "{seen:?}");
     }
 
     #[test]
