@@ -220,7 +220,7 @@ fn child(spec: &str) {
     let values_only_s =
         best_seconds(0.3, || disks.hessian(&start.coords).symmetric_eigenvalues()[0]) - hessian_s;
     // (What the hand-off test asks first: the count of modes below its tolerance.)
-    let p = common::params_with(Method::Fast, n, "HYDRA_SCALING_FAST");
+    let p = common::params_with(Method::Fast, &disks, "HYDRA_SCALING_FAST");
     let tol = p.hand_off.map_or(0.0, |h| h.negative_tol);
     let count_s = best_seconds(0.3, || {
         count_below(&disks.hessian(&start.coords), -tol).unwrap_or(0) as f64

@@ -302,7 +302,7 @@ fn main() {
     );
     // Tuning: `HYDRA_BENCH_FAST='{"descent": {...}}'` overlays fast mode's parameters, and
     // `HYDRA_BENCH_FAST_ONLY=1` runs fast mode alone (its costs and errors, no comparison).
-    let fast_params = common::params_with(Method::Fast, disks.n(), "HYDRA_BENCH_FAST");
+    let fast_params = common::params_with(Method::Fast, &disks, "HYDRA_BENCH_FAST");
     let (fast, _) = run_method(&disks, &minima, &fast_params, strings, 1);
     if std::env::var("HYDRA_BENCH_FAST_ONLY").is_ok() {
         let per = (fast.string_evals + fast.descent_evals) as f64 / fast.verified.max(1) as f64;

@@ -86,7 +86,7 @@ fn main() -> anyhow::Result<()> {
             (characterise(&disks, from), attempt)
         })
         .collect();
-    let with = common::params_with(Method::Fast, disks.n(), "HYDRA_REPLAY_FAST");
+    let with = common::params_with(Method::Fast, &disks, "HYDRA_REPLAY_FAST");
     let mut without = with;
     without.descent.stiff = None;
     let mut ends: Vec<Vec<Option<Connection>>> = Vec::new();

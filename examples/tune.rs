@@ -66,7 +66,7 @@ fn main() {
         Ok("paper") => Method::Paper,
         _ => Method::Fast,
     };
-    let p = common::params_with(method, disks.n(), "HYDRA_TUNE");
+    let p = common::params_with(method, &disks, "HYDRA_TUNE");
     let n_minima = env("HYDRA_TUNE_MINIMA", 3);
     let strings = env("HYDRA_TUNE_STRINGS", 32) as u64;
     let run_seed = env("HYDRA_TUNE_SEED", 1) as u64;
@@ -81,12 +81,18 @@ fn main() {
             .unzip(),
     };
     if let Ok(k) = std::env::var("HYDRA_TUNE_TRACE") {
-        let (m, k) = k.split_once(':').expect("m:k");
-        let m: usize = m.parse().expect("minimum");
+        let bad = || -> ! {
+            common::fail(format!(
+                "HYDRA_TUNE_TRACE is `m:k` (a minimum below {} and a string index), got {k:?}",
+                ids.len()
+            ))
+        };
+        let (m, string) = k.split_once(':').unwrap_or_else(|| bad());
+        let m: usize = m.parse().ok().filter(|&m| m < ids.len()).unwrap_or_else(|| bad());
         let slot = StringSlot {
             run: run_seed,
             minimum: ids[m],
-            string: k.parse().expect("string index"),
+            string: string.parse().unwrap_or_else(|_| bad()),
             strings,
         };
         trace(&disks, &minima[m], &p, slot);
@@ -166,11 +172,24 @@ fn main() {
         );
     }
     if let Ok(path) = std::env::var("HYDRA_TUNE_REF") {
-        let text = std::fs::read_to_string(&path).expect("reference saddles");
-        let (reference, their_counts) = match serde_json::from_str(&text).expect("reference json") {
+        let text = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| common::fail(format!("HYDRA_TUNE_REF {path}: {e}")));
+        let parsed = serde_json::from_str(&text).unwrap_or_else(|e| {
+            common::fail(format!(
+                "HYDRA_TUNE_REF {path} is not a file HYDRA_TUNE_SAVE wrote: {e}"
+            ))
+        });
+        let (reference, their_counts) = match parsed {
             Reference::Counted { saddles, strings } => (saddles, Some(strings)),
             Reference::Bare(saddles) => (saddles, None),
         };
+        if reference.len() != minima.len() {
+            common::fail(format!(
+                "HYDRA_TUNE_REF {path} holds the saddles of {} minima, this run has {}: run it with the same HYDRA_TUNE_MINIMA and HYDRA_TUNE_STORE",
+                reference.len(),
+                minima.len()
+            ));
+        }
         let (mut total, mut hit) = (0, 0);
         let mut missed = Vec::new();
         // By how many of the reference's strings reached the saddle (1, 2, 3 or more): saddles,
@@ -235,25 +254,25 @@ fn main() {
             saddles: found,
             strings: reached,
         };
-        std::fs::write(&path, serde_json::to_string(&saved).expect("json")).expect("save");
+        let text = serde_json::to_string(&saved).expect("saddles and counts encode");
+        std::fs::write(&path, text).unwrap_or_else(|e| common::fail(format!("HYDRA_TUNE_SAVE {path}: {e}")));
     }
 }
 
 /// `HYDRA_TUNE_STORE=path.db`: the first `count` minima that the store's run explored (by id),
 /// with their ids.
 fn store_minima(disks: &HertzDisks, path: &str, count: usize) -> Vec<(u64, MinimumState)> {
-    let store = Store::open_read_only(std::path::Path::new(path)).expect("HYDRA_TUNE_STORE opens");
-    let explored: Vec<i64> = store
-        .report_queue_states()
-        .expect("the queue")
+    fn opened<T>(r: Result<T, hydra_batch::store::StoreError>) -> T {
+        r.unwrap_or_else(|e| common::fail(format!("HYDRA_TUNE_STORE: {e}")))
+    }
+    let store = opened(Store::open_read_only(std::path::Path::new(path)));
+    let explored: Vec<i64> = opened(store.report_queue_states())
         .into_iter()
         .filter(|(_, state)| state == "explored")
         .map(|(id, _)| id)
         .take(count)
         .collect();
-    store
-        .report_minima()
-        .expect("the minima")
+    opened(store.report_minima())
         .into_iter()
         .filter(|m| explored.contains(&m.id))
         .map(|m| (m.id as u64, hydra_batch::explore::characterise(disks, &m.coords)))

@@ -396,121 +396,128 @@ impl Job {
                 "must be between 1 and 1000000",
             ));
         }
-        let p = &self.params;
-        for (name, images) in [
-            ("params.climb.images", p.climb.images),
-            ("params.descent.images", p.descent.images),
-        ] {
-            if let Some(why) = images_refused(images, disks.dim()) {
-                return Err(field(path, name, why));
-            }
-        }
-        if let Some(why) = batch_refused(self.strings_per_minimum, p.climb.images, disks.dim()) {
+        check_params(&self.params, &disks, path)?;
+        if let Some(why) = batch_refused(self.strings_per_minimum, self.params.climb.images, disks.dim()) {
             return Err(field(path, "strings_per_minimum", why));
         }
-        if !(p.climb.nu.is_finite() && p.climb.nu > 1.0) {
+        Ok(disks)
+    }
+}
+
+/// The checks of a job file's `params` for `disks` (those of [`Job::check`] that do not need
+/// the rest of the job), for the benchmarks and examples that take parameters from the
+/// environment too: they accept nothing a job file refuses.
+pub fn check_params(p: &SearchParams, disks: &HertzDisks, path: &str) -> Result<(), JobError> {
+    for (name, images) in [
+        ("params.climb.images", p.climb.images),
+        ("params.descent.images", p.descent.images),
+    ] {
+        if let Some(why) = images_refused(images, disks.dim()) {
+            return Err(field(path, name, why));
+        }
+    }
+    if !(p.climb.nu.is_finite() && p.climb.nu > 1.0) {
+        return Err(field(
+            path,
+            "params.climb.nu",
+            format!("must be a number above 1, got {}", p.climb.nu),
+        ));
+    }
+    positive(path, "params.climb.dt", p.climb.dt)?;
+    positive(path, "params.climb.step_tol", p.climb.step_tol)?;
+    if let Some(t) = p.climb.force_tol {
+        positive(path, "params.climb.force_tol", t)?;
+    }
+    if !(p.climb.truncation_tol.is_finite() && p.climb.truncation_tol >= 0.0) {
+        return Err(field(
+            path,
+            "params.climb.truncation_tol",
+            "must be a finite number, 0 or above",
+        ));
+    }
+    if let Some(m) = p.climb.max_move {
+        positive(path, "params.climb.max_move", m)?;
+    }
+    if let Some(c) = p.climb.stability {
+        if !(c.is_finite() && c > 0.0 && c < 2.0) {
             return Err(field(
                 path,
-                "params.climb.nu",
-                format!("must be a number above 1, got {}", p.climb.nu),
+                "params.climb.stability",
+                format!("must be above 0 and below 2 (explicit Euler's limit), got {c}"),
             ));
         }
-        positive(path, "params.climb.dt", p.climb.dt)?;
-        positive(path, "params.climb.step_tol", p.climb.step_tol)?;
-        if let Some(t) = p.climb.force_tol {
-            positive(path, "params.climb.force_tol", t)?;
+    }
+    if p.climb.max_iter == 0 {
+        return Err(field(path, "params.climb.max_iter", "must be at least 1"));
+    }
+    positive(path, "params.kick", p.kick)?;
+    if p.kick > 0.5 * disks.box_size().0.min(disks.box_size().1) {
+        return Err(field(
+            path,
+            "params.kick",
+            format!("{} is larger than half the box", p.kick),
+        ));
+    }
+    if let Some(h) = &p.hand_off {
+        if h.every == 0 {
+            return Err(field(path, "params.hand_off.every", "must be at least 1"));
         }
-        if !(p.climb.truncation_tol.is_finite() && p.climb.truncation_tol >= 0.0) {
+        positive(path, "params.hand_off.max_force", h.max_force)?;
+        positive(path, "params.hand_off.negative_tol", h.negative_tol)?;
+        positive(path, "params.hand_off.max_move", h.max_move)?;
+        if !(0.0..=1.0).contains(&h.min_overlap) {
             return Err(field(
                 path,
-                "params.climb.truncation_tol",
-                "must be a finite number, 0 or above",
+                "params.hand_off.min_overlap",
+                "must be between 0 and 1",
             ));
         }
-        if let Some(m) = p.climb.max_move {
-            positive(path, "params.climb.max_move", m)?;
-        }
-        if let Some(c) = p.climb.stability {
-            if !(c.is_finite() && c > 0.0 && c < 2.0) {
-                return Err(field(
-                    path,
-                    "params.climb.stability",
-                    format!("must be above 0 and below 2 (explicit Euler's limit), got {c}"),
-                ));
-            }
-        }
-        if p.climb.max_iter == 0 {
-            return Err(field(path, "params.climb.max_iter", "must be at least 1"));
-        }
-        positive(path, "params.kick", p.kick)?;
-        if p.kick > 0.5 * disks.box_size().0.min(disks.box_size().1) {
-            return Err(field(
-                path,
-                "params.kick",
-                format!("{} is larger than half the box", p.kick),
-            ));
-        }
-        if let Some(h) = &p.hand_off {
-            if h.every == 0 {
-                return Err(field(path, "params.hand_off.every", "must be at least 1"));
-            }
-            positive(path, "params.hand_off.max_force", h.max_force)?;
-            positive(path, "params.hand_off.negative_tol", h.negative_tol)?;
-            positive(path, "params.hand_off.max_move", h.max_move)?;
-            if !(0.0..=1.0).contains(&h.min_overlap) {
-                return Err(field(
-                    path,
-                    "params.hand_off.min_overlap",
-                    "must be between 0 and 1",
-                ));
-            }
-        }
-        positive(path, "params.refine.ftol", p.refine.ftol)?;
-        positive(path, "params.refine.accept", p.refine.accept)?;
-        positive(path, "params.refine.max_step", p.refine.max_step)?;
-        positive(path, "params.refine.soft_factor", p.refine.soft_factor)?;
-        positive(path, "params.negative_tol", p.negative_tol)?;
-        positive(path, "params.reference_negative_tol", p.reference_negative_tol)?;
-        positive(path, "params.identity.tol", p.identity.tol)?;
-        if p.identity.rule == IdentityRule::Reference && p.identity.floppy != Floppy::AllDisks {
-            return Err(field(
+    }
+    positive(path, "params.refine.ftol", p.refine.ftol)?;
+    positive(path, "params.refine.accept", p.refine.accept)?;
+    positive(path, "params.refine.max_step", p.refine.max_step)?;
+    positive(path, "params.refine.soft_factor", p.refine.soft_factor)?;
+    positive(path, "params.negative_tol", p.negative_tol)?;
+    positive(path, "params.reference_negative_tol", p.reference_negative_tol)?;
+    positive(path, "params.identity.tol", p.identity.tol)?;
+    if p.identity.rule == IdentityRule::Reference && p.identity.floppy != Floppy::AllDisks {
+        return Err(field(
                 path,
                 "params.identity.floppy",
                 "applies to the max_displacement rule only (the reference rule takes every configuration without non-rattlers as new)",
             ));
-        }
-        let d = &p.descent;
-        positive(path, "params.descent.push", d.push)?;
-        positive(path, "params.descent.dt", d.dt)?;
-        positive(path, "params.descent.step_tol", d.step_tol)?;
-        positive(path, "params.descent.handoff_force", d.handoff_force)?;
-        positive(path, "params.descent.polish_accept", d.polish_accept)?;
-        positive(path, "params.descent.polish_max_move", d.polish_max_move)?;
-        if let Some(t) = d.flow_tol {
-            positive(path, "params.descent.flow_tol", t)?;
-        }
-        if let Some(s) = d.stiff {
-            positive(path, "params.descent.stiff.tol", s.tol)?;
-            if d.flow_tol.is_none() {
-                return Err(field(
-                    path,
-                    "params.descent.stiff",
-                    "switches from the Dormand-Prince flow, so it needs params.descent.flow_tol",
-                ));
-            }
-        }
-        if d.max_iter == 0 {
-            return Err(field(path, "params.descent.max_iter", "must be at least 1"));
-        }
-        if p.climb.dt > 1.0 || d.dt > 1.0 {
+    }
+    let d = &p.descent;
+    positive(path, "params.descent.push", d.push)?;
+    positive(path, "params.descent.dt", d.dt)?;
+    positive(path, "params.descent.step_tol", d.step_tol)?;
+    positive(path, "params.descent.handoff_force", d.handoff_force)?;
+    positive(path, "params.descent.polish_accept", d.polish_accept)?;
+    positive(path, "params.descent.polish_max_move", d.polish_max_move)?;
+    if let Some(t) = d.flow_tol {
+        positive(path, "params.descent.flow_tol", t)?;
+    }
+    if let Some(s) = d.stiff {
+        positive(path, "params.descent.stiff.tol", s.tol)?;
+        if d.flow_tol.is_none() {
             return Err(field(
                 path,
-                "params",
-                "dt above 1 is unstable for kappa = 1 walls",
+                "params.descent.stiff",
+                "switches from the Dormand-Prince flow, so it needs params.descent.flow_tol",
             ));
         }
-        Ok(disks)
     }
+    if d.max_iter == 0 {
+        return Err(field(path, "params.descent.max_iter", "must be at least 1"));
+    }
+    if p.climb.dt > 1.0 || d.dt > 1.0 {
+        return Err(field(
+            path,
+            "params",
+            "dt above 1 is unstable for kappa = 1 walls",
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -66,14 +66,24 @@ pub fn same_minimum(disks: &HertzDisks, a: &MinimumState, b: &MinimumState) -> b
     )
 }
 
-/// The parameters of `method` for `disks` disks with the JSON object in the environment variable
-/// `var` (if set) laid over them by the job file's rule ([`hydra_batch::job::method_params`]):
-/// `{"descent": {"polish": false}}` changes that field alone.
-pub fn params_with(method: Method, disks: usize, var: &str) -> SearchParams {
+/// Ends a benchmark or example on bad input from its environment: the message, exit code 2.
+pub fn fail(message: String) -> ! {
+    eprintln!("error: {message}");
+    std::process::exit(2)
+}
+
+/// The parameters of `method` for `disks` with the JSON object in the environment variable `var`
+/// (if set) laid over them by the job file's rule ([`hydra_batch::job::method_params`]):
+/// `{"descent": {"polish": false}}` changes that field alone. Checked as a job file's are
+/// ([`hydra_batch::job::check_params`]); an error ends the program with its message.
+pub fn params_with(method: Method, disks: &HertzDisks, var: &str) -> SearchParams {
     let over = std::env::var(var)
         .ok()
-        .map(|text| serde_json::from_str(&text).unwrap_or_else(|e| panic!("{var} is not JSON: {e}")));
-    hydra_batch::job::method_params(method, disks, over.as_ref(), var).unwrap_or_else(|e| panic!("{e}"))
+        .map(|text| serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("{var} is not JSON: {e}"))));
+    let p = hydra_batch::job::method_params(method, disks.n(), over.as_ref(), var)
+        .unwrap_or_else(|e| fail(e.to_string()));
+    hydra_batch::job::check_params(&p, disks, var).unwrap_or_else(|e| fail(e.to_string()));
+    p
 }
 
 /// A store's coordinates column (JSON) as a rusqlite value.
