@@ -12,7 +12,10 @@
 //! the ones a sample of this size resolves. Fast mode runs a second time with `HYDRA_BENCH_WIDE`
 //! (default 4) times as many strings per minimum (with stratified kicks, the disks and sectors
 //! are shared out among all of them): cheaper per verified saddle than paper mode by about as much, it shows what fast
-//! mode re-finds when it samples more ("fast xK"; `HYDRA_BENCH_WIDE=1` skips it).
+//! mode re-finds when it samples more ("fast xK"; `HYDRA_BENCH_WIDE=1` skips it). And fast mode
+//! runs with paper mode's kicks (random, rattlers too): string k of both then starts from the
+//! same kicked state, and the share of the strings verified by both that reach the same saddle
+//! measures how far the fast method departs from the paper's, with no sampling in it.
 //!
 //! For each method: wall time; force evaluations per verified and per unique saddle; the fraction
 //! of strings that give a verified saddle; the errors of what the method reports (max force at
@@ -82,6 +85,11 @@ struct Tally {
     /// Unique saddles per minimum, with their coordinates, rattlers and how many strings reached
     /// them (for re-finding).
     saddles: Vec<Vec<Found>>,
+    /// Per minimum, the unique saddle (an index into `saddles`) each string verified.
+    string_saddle: Vec<Vec<Option<usize>>>,
+    /// Per minimum and unique saddle: whether its near side's descent returned to the start
+    /// (None without a descent).
+    near_home: Vec<Vec<Option<bool>>>,
 }
 
 /// The saddle refined to machine precision (Newton to the nearest stationary point).
@@ -117,12 +125,14 @@ fn run_method(
             .collect();
         let mut unique: Vec<usize> = Vec::new();
         let mut reached: Vec<usize> = Vec::new();
+        let mut string_saddle = vec![None; attempts.len()];
         for (k, a) in attempts.iter().enumerate() {
             if let (Outcome::Saddle, Some(s)) = (a.outcome, &a.saddle) {
                 let seen = unique.iter().position(|&u| {
                     let o = attempts[u].saddle.as_ref().expect("saddle");
                     id.same(disks, &s.coords, &s.rattlers, &o.coords, &o.rattlers)
                 });
+                string_saddle[k] = Some(seen.unwrap_or(unique.len()));
                 match seen {
                     Some(u) => reached[u] += 1,
                     None => {
@@ -132,6 +142,7 @@ fn run_method(
                 }
             }
         }
+        t.string_saddle.push(string_saddle);
         let connections: Vec<Option<Connection>> = unique
             .par_iter()
             .map(|&k| connect(disks, start, &attempts[k], p))
@@ -146,6 +157,7 @@ fn run_method(
         t.verified += verified;
         t.unique += unique.len();
         let mut mine = Vec::new();
+        let mut home = Vec::new();
         // Errors, and the descent check, per unique saddle (outside the timing).
         let checks: Vec<_> = unique
             .par_iter()
@@ -206,8 +218,10 @@ fn run_method(
             }
             let (r, _) = jamming::rattlers(disks, &s.coords);
             mine.push((s.coords.clone(), r, times));
+            home.push(c.as_ref().map(|c| c.near_is_start));
         }
         t.saddles.push(mine);
+        t.near_home.push(home);
     }
     (t, raw)
 }
@@ -323,6 +337,14 @@ fn main() {
     };
     let (paper, paper_raw) = run_method(&disks, &minima, &paper_params, strings, 1);
     let (paper2, _) = run_method(&disks, &minima, &paper_params, strings, 2);
+    // Fast mode with paper mode's kicks (random, rattlers too): string k of both starts from the
+    // same kicked state, so the two methods can be compared string by string, free of sampling.
+    let same_kicks_params = SearchParams {
+        kicks: paper_params.kicks,
+        kick_rattlers: paper_params.kick_rattlers,
+        ..fast_params
+    };
+    let (same_kicks, _) = run_method(&disks, &minima, &same_kicks_params, strings, 1);
 
     let per = |t: &Tally, n: usize| (t.string_evals + t.descent_evals) as f64 / n.max(1) as f64;
     // Re-found: paper's (seed 1) unique saddles that another run found too, per minimum; all of
@@ -344,6 +366,25 @@ fn main() {
         (all_hit, all, twice_hit, twice)
     };
     let (refound, paper_total, refound2, paper_twice) = refind(&fast);
+    // String by string: of the strings that both verify, those that reach the same saddle; and
+    // the strings that only one of them verifies.
+    let (mut both, mut agree, mut paper_only, mut fast_only) = (0, 0, 0, 0);
+    for m in 0..minima.len() {
+        let (ps, fs) = (&paper.string_saddle[m], &same_kicks.string_saddle[m]);
+        for (p, f) in ps.iter().zip(fs) {
+            match (p, f) {
+                (Some(p), Some(f)) => {
+                    let (x, r, _) = &paper.saddles[m][*p];
+                    let (y, q, _) = &same_kicks.saddles[m][*f];
+                    both += 1;
+                    agree += usize::from(id.same(&disks, y, q, x, r));
+                }
+                (Some(_), None) => paper_only += 1,
+                (None, Some(_)) => fast_only += 1,
+                (None, None) => {}
+            }
+        }
+    }
     let (noise, _, noise2, _) = refind(&paper2);
     let log = |v: &[f64]| {
         v.iter()
@@ -371,7 +412,7 @@ fn main() {
         .map(|w| (refind(w), ks(&paper_log, &log(&w.barriers))));
 
     println!(
-        "\n{:<14} {:>8} {:>6} {:>9} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "\n{:<20} {:>8} {:>6} {:>9} {:>12} {:>12} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9}",
         "method",
         "seconds",
         "unique",
@@ -390,6 +431,7 @@ fn main() {
         ("paper", &paper, &paper),
         ("paper seed 2", &paper2, &paper2),
         ("fast", &fast, &fast),
+        ("fast (paper's kicks)", &same_kicks, &same_kicks),
     ];
     if let Some(w) = &fast_wide {
         rows.push((&wide_name, w, w));
@@ -403,14 +445,14 @@ fn main() {
             &t.minimum_force
         };
         println!(
-            "{:<14} {:>8.2} {:>6} {:>4}/{:<4} {:>12.0} {:>12.0} {:>10.1} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e} {:>4}/{:<4}",
+            "{:<20} {:>8.2} {:>6} {:>4}/{:<4} {:>12.0} {:>12.0} {:>10.1} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e} {:>4}/{:<4}",
             name, t.seconds, t.unique, t.verified, t.strings, per(t, t.verified), per(t, t.unique),
             t.hessians as f64 / t.verified.max(1) as f64,
             max(&e.saddle_force), max(&e.saddle_distance), max(&e.saddle_energy_error), max(mf), t.descents_agree, t.descents
         );
         if t.unresolved > 0 {
             println!(
-                "{:<14} ({} descents not compared: unconverged flow towards an unjammed state)",
+                "{:<20} ({} descents not compared: unconverged flow towards an unjammed state)",
                 "", t.unresolved
             );
         }
@@ -447,6 +489,31 @@ fn main() {
     println!(
         "KS distance of log10 barriers per verified string (the saddle each string reached; the strings are not independent samples, so no critical value): fast vs paper {ks_strings:.3}, paper seed 2 vs paper {ks_strings_noise:.3}"
     );
+    // Fast mode's unique saddles with a descent, by whether paper mode (either seed) finds them
+    // too: how many have a near side that returns to the start.
+    let mut by_paper = [(0, 0); 2];
+    for (m, fs) in fast.saddles.iter().enumerate() {
+        for (i, (x, r, _)) in fs.iter().enumerate() {
+            let Some(home) = fast.near_home[m][i] else {
+                continue;
+            };
+            let found = [&paper, &paper2]
+                .iter()
+                .any(|t| t.saddles[m].iter().any(|(y, q, _)| id.same(&disks, y, q, x, r)));
+            let bin = &mut by_paper[usize::from(found)];
+            bin.0 += 1;
+            bin.1 += usize::from(home);
+        }
+    }
+    println!(
+        "near side back at the start: paper {}/{}, fast {}/{}; of fast's unique saddles that paper mode (seed 1 or 2) finds too {}/{}, of the others {}/{}",
+        paper.near_is_start, paper.descents + paper.unresolved, fast.near_is_start, fast.descents + fast.unresolved,
+        by_paper[1].1, by_paper[1].0, by_paper[0].1, by_paper[0].0
+    );
+    println!(
+        "string by string (fast with paper mode's kicks, the same kicked state for string k of both): of the {both} strings that both verify, {agree} reach the same saddle ({:.1}%); paper mode alone verifies {paper_only}, fast mode alone {fast_only}",
+        pct(agree, both)
+    );
     if let (Some(w), Some(((hit, _, hit2, _), ks_wide))) = (&fast_wide, wide_refind) {
         println!(
             "{wide_name} ({} strings per minimum): {:.1}x fewer force evaluations per verified saddle than paper, re-found {hit} of {paper_total} ({:.0}%), of the {paper_twice} reached twice {hit2} ({:.0}%), KS vs paper {ks_wide:.3} ({:.3}), {:.2}x paper's force evaluations in all",
@@ -475,6 +542,7 @@ fn main() {
         "fast_vs_paper": {"evals_per_verified_ratio": ratio, "refound": refound, "paper_unique": paper_total,
             "refound_of_reached_twice": refound2, "paper_reached_twice": paper_twice, "ks_log10_barriers": ks_barriers,
             "ks_log10_barriers_per_string": ks_strings},
+        "fast_same_kicks_vs_paper": {"both_verified": both, "same_saddle": agree, "paper_only": paper_only, "fast_only": fast_only},
         "paper_seed2_vs_paper": {"refound": noise, "refound_of_reached_twice": noise2, "ks_log10_barriers": ks_noise,
             "ks_log10_barriers_per_string": ks_strings_noise},
         "fast_wide_vs_paper": wide_refind.map(|((hit, _, hit2, _), k)| json!({"strings_per_minimum": wide * strings,
