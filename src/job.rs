@@ -552,6 +552,50 @@ mod tests {
     }
 
     #[test]
+    fn hand_off_near_side_is_a_job_parameter_and_absent_means_off() {
+        let fast = SearchParams::fast().hand_off.expect("fast mode hands off");
+        let text = format!(
+            r#"{{"name": "t", "seed": 1, "start": {{"random_seed": 1}}, "explored_minima": 1,
+                "strings_per_minimum": 1, "method": "fast", "params": {{"hand_off": {{"near_side": {}}}}}}}"#,
+            !fast.near_side
+        );
+        let h = Job::parse(&text, "t.json").unwrap().params.hand_off.unwrap();
+        assert_eq!(h.near_side, !fast.near_side);
+        assert_eq!(
+            crate::explore::HandOff {
+                near_side: fast.near_side,
+                ..h
+            },
+            fast,
+            "the other fields keep fast mode's values"
+        );
+        // A hand-off as stores made before the field hold it.
+        let mut old = serde_json::to_value(fast).unwrap();
+        old.as_object_mut().unwrap().remove("near_side");
+        let h: crate::explore::HandOff = serde_json::from_value(old).unwrap();
+        assert!(!h.near_side);
+        // On by default below 96 disks, off from there on unless the job sets it.
+        let near_side = |extra: &str| {
+            let text = format!(
+                r#"{{"name": "t", "seed": 1, "start": {{"random_seed": 1}}, "explored_minima": 1,
+                    "strings_per_minimum": 1, "method": "fast"{extra}}}"#
+            );
+            Job::parse(&text, "t.json")
+                .unwrap()
+                .params
+                .hand_off
+                .unwrap()
+                .near_side
+        };
+        assert!(near_side(""));
+        assert!(near_side(r#", "system": {"disks": 95}"#));
+        assert!(!near_side(r#", "system": {"disks": 96}"#));
+        assert!(near_side(
+            r#", "system": {"disks": 256}, "params": {"hand_off": {"near_side": true}}"#
+        ));
+    }
+
+    #[test]
     fn strict_json_reads_what_serde_json_reads_and_refuses_repeated_keys() {
         let text = r#"{"a": [1, -2, 3.5, 1e300, "x", null, true, {"b": {}}], "c": 18446744073709551615}"#;
         let plain: Value = serde_json::from_str(text).unwrap();

@@ -778,3 +778,80 @@ fn newton_tail_ends_strings_where_p_rfo_does() {
     );
     assert!(c.verified >= 24, "only {} of 32 strings verified", c.verified);
 }
+
+/// The tradeoff benchmark's second minimum: the first jammed one from random starts 1, 2, ...
+fn first_random_minimum(disks: &HertzDisks) -> MinimumState {
+    let mp = hydra_batch::explore::MinimizeParams::for_method(Method::Fast);
+    (1..)
+        .map(|seed| {
+            hydra_batch::explore::find_minimum(
+                disks,
+                &hydra_batch::explore::random_configuration(disks, seed),
+                &mp,
+            )
+        })
+        .find_map(|m| {
+            let s = characterise(disks, &m.x);
+            (m.converged && s.label() == jamming::Label::Jammed).then_some(s)
+        })
+        .expect("a jammed minimum")
+}
+
+/// Unique saddles of `strings` strings from that minimum under `p` (seed 1), with
+/// whether the descent from each one's near side comes back to the start.
+fn near_sides(p: &SearchParams, strings: u64) -> Vec<(Vec<f64>, bool)> {
+    let disks = HertzDisks::paper();
+    let start = first_random_minimum(&disks);
+    let attempts: Vec<StringAttempt> = StringSlot::all(1, 0, strings)
+        .into_par_iter()
+        .map(|slot| run_string(&disks, &start, p, slot))
+        .collect();
+    let mut unique: Vec<&StringAttempt> = Vec::new();
+    for a in attempts.iter().filter(|a| a.outcome == Outcome::Saddle) {
+        let s = a.saddle.as_ref().expect("saddle");
+        assert!(s.max_force < 1e-12 && s.index == 1, "string {}", a.string);
+        if !unique
+            .iter()
+            .any(|u| same(&disks, &u.saddle.as_ref().expect("saddle").coords, &s.coords))
+        {
+            unique.push(a);
+        }
+    }
+    unique
+        .par_iter()
+        .filter_map(|a| {
+            connect(&disks, &start, a, p)
+                .map(|c| (a.saddle.as_ref().expect("saddle").coords.clone(), c.near_is_start))
+        })
+        .collect()
+}
+
+/// `hand_off.near_side`: a refined saddle is handed off only if the descent from its near side
+/// comes back to the start. From the tradeoff benchmark's second minimum, 64 strings: without the
+/// check 5 of fast mode's 19 unique saddles lead elsewhere on their near side; with it none of its
+/// 14 does, and each is one of those found without it.
+#[test]
+fn near_side_check_keeps_saddles_that_border_the_start() {
+    let on = SearchParams::fast();
+    assert!(
+        on.hand_off.expect("fast mode hands off").near_side,
+        "fast mode's default"
+    );
+    let mut off = on;
+    off.hand_off.as_mut().expect("fast mode hands off").near_side = false;
+    let (without, with) = (near_sides(&off, 64), near_sides(&on, 64));
+    let elsewhere = |v: &[(Vec<f64>, bool)]| v.iter().filter(|(_, home)| !home).count();
+    eprintln!(
+        "64 strings: {} unique saddles, {} lead elsewhere; with the check {} and {}",
+        without.len(),
+        elsewhere(&without),
+        with.len(),
+        elsewhere(&with)
+    );
+    assert!(elsewhere(&without) > 0, "the case shows no saddle to refuse");
+    assert_eq!(elsewhere(&with), 0);
+    let disks = HertzDisks::paper();
+    assert!(with
+        .iter()
+        .all(|(x, _)| without.iter().any(|(y, _)| same(&disks, x, y))));
+}

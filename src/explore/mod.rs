@@ -329,6 +329,8 @@ pub fn run_string(
     // Cost of the refinements tried during the climb, and the one that succeeded.
     let mut cost = (0u64, 0u64, 0u64);
     let mut handed: Option<Minimized> = None;
+    // Saddles a hand-off refined but `hand_off.near_side` refused.
+    let mut refused: Vec<Vec<f64>> = Vec::new();
     let run = {
         let mut threshold = p.hand_off.map_or(0.0, |h| h.max_force);
         // Back-off: tests skipped before the next one, and the current interval (in tests).
@@ -369,6 +371,31 @@ pub fn run_string(
             cost.2 += refined.hessian_evals;
             let moved = Identity::max_displacement2(&refined.x, x);
             if refined.converged && moved < h.max_move * h.max_move && in_box(disks)(&refined.x) {
+                if h.near_side {
+                    let again = refused
+                        .iter()
+                        .any(|r| Identity::max_displacement2(&refined.x, r) < p.identity.tol);
+                    let home = !again && {
+                        let s = spectrum(disks.hessian(&refined.x));
+                        let mut v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
+                        if dot(&v, tau) < 0.0 {
+                            v.iter_mut().for_each(|a| *a = -*a);
+                        }
+                        let (m, _, home) = near_side(disks, start, &refined.x, refined.energy, &v, p, true);
+                        cost.0 += m.iterations;
+                        cost.1 += m.force_evals;
+                        cost.2 += m.hessian_evals + 1;
+                        home
+                    };
+                    if !home {
+                        tracing::debug!(string, again, "hand-off refused: the near side leads elsewhere");
+                        if !again {
+                            refused.push(refined.x);
+                        }
+                        failed();
+                        return false;
+                    }
+                }
                 handed = Some(refined);
                 true
             } else {
@@ -727,6 +754,64 @@ fn descend(
     (min, samples, there.get())
 }
 
+/// A point just off a saddle along its unstable mode `v`: `x + sign push v`. If that point is
+/// not below the saddle (Hertz contacts that barely touch make the saddle's quadratic region
+/// tiny, and far from it the landscape is not quadratic), ten times larger pushes up to 0.01 are
+/// tried, then halvings from `push`; a saddle on a contact that just touches can have no downhill
+/// point along the mode on one side (the energy grows as push^(9/4) there), and then the point
+/// is as close to it as tried.
+fn off_saddle(disks: &HertzDisks, x: &[f64], energy: f64, v: &[f64], sign: f64, push: f64) -> Vec<f64> {
+    let at = |push: f64| -> Vec<f64> { x.iter().zip(v).map(|(x, v)| x + sign * push * v).collect() };
+    let larger = std::iter::successors(Some(push), |p| (p * 10.0 <= 0.010_000_1).then_some(p * 10.0));
+    let smaller = std::iter::successors(Some(push * 0.5), |p| (*p > 1e-8).then_some(p * 0.5));
+    larger
+        .chain(smaller)
+        .map(at)
+        .find(|x| disks.energy(x) < energy)
+        .unwrap_or_else(|| at(1e-8))
+}
+
+/// The descent from the near side of a saddle (`x - push v`, `v` its unstable mode oriented away
+/// from the start), sampled along the way, and whether it came back to `start`. It only has to
+/// show that: it stops as soon as every non-rattler of the start is within the identity
+/// tolerance of its place there, and with `below_ends` (the hand-off's check, which needs no
+/// minimum) as soon as its energy is below the start's, which a flow to the start never is.
+fn near_side(
+    disks: &HertzDisks,
+    start: &MinimumState,
+    x: &[f64],
+    energy: f64,
+    v: &[f64],
+    p: &SearchParams,
+    below_ends: bool,
+) -> (Minimized, Vec<Vec<f64>>, bool) {
+    let (d, tol) = (&p.descent, p.identity.tol);
+    let start_disks: Vec<usize> = start.jamming.non_rattlers();
+    let below = std::cell::Cell::new(false);
+    let home = |x: &[f64]| {
+        if below_ends && disks.energy(x) < start.energy - 1e-12 * start.energy.abs() {
+            below.set(true);
+            return true;
+        }
+        start_disks.iter().all(|&i| {
+            let (dx, dy) = (
+                x[2 * i] - start.coords[2 * i],
+                x[2 * i + 1] - start.coords[2 * i + 1],
+            );
+            dx * dx + dy * dy < tol
+        })
+    };
+    let spacing = 0.2 * d.push.max(1e-3);
+    let (m, path, there) = descend(
+        disks,
+        &off_saddle(disks, x, energy, v, -1.0, d.push),
+        d,
+        spacing,
+        &home,
+    );
+    (m, path, there && !below.get())
+}
+
 /// Follow a verified saddle down to the minimum on its far side (model.md section 5).
 ///
 /// - `Method::Paper`: the climbing string extended `push` past the saddle along its end tangent,
@@ -746,42 +831,27 @@ pub fn connect(
     let t0 = Instant::now();
     let saddle = attempt.saddle.as_ref()?;
     let d = &p.descent;
-    // Push along the unstable mode by `push`; if that point is not below the saddle (Hertz contacts
-    // that barely touch make the saddle's quadratic region tiny, and far from it the landscape is
-    // not quadratic), try ten times larger pushes up to 0.01, then halve from `push`.
-    let shift = |sign: f64| -> Vec<f64> {
-        let at = |push: f64| -> Vec<f64> {
-            saddle
-                .coords
-                .iter()
-                .zip(&saddle.unstable_mode)
-                .map(|(x, v)| x + sign * push * v)
-                .collect()
-        };
-        let larger = std::iter::successors(Some(d.push), |p| (p * 10.0 <= 0.010_000_1).then_some(p * 10.0));
-        let smaller = std::iter::successors(Some(d.push * 0.5), |p| (*p > 1e-8).then_some(p * 0.5));
-        // A saddle on a contact that just touches can have no downhill point along the mode on one
-        // side (the energy grows as push^(9/4) there); then start as close to it as tried.
-        larger
-            .chain(smaller)
-            .map(at)
-            .find(|x| disks.energy(x) < saddle.energy)
-            .unwrap_or_else(|| at(1e-8))
+    let shift = |sign: f64| {
+        off_saddle(
+            disks,
+            &saddle.coords,
+            saddle.energy,
+            &saddle.unstable_mode,
+            sign,
+            d.push,
+        )
     };
     let spacing = 0.2 * d.push.max(1e-3);
-    // The near side only has to show that it leads back to the start: it stops as soon as every
-    // non-rattler of the start is within the identity tolerance of its place there.
     let start_disks: Vec<usize> = start.jamming.non_rattlers();
-    let home = |x: &[f64]| {
-        start_disks.iter().all(|&i| {
-            let (dx, dy) = (
-                x[2 * i] - start.coords[2 * i],
-                x[2 * i + 1] - start.coords[2 * i + 1],
-            );
-            dx * dx + dy * dy < p.identity.tol
-        })
-    };
-    let (near_min, mut near_path, near_home) = descend(disks, &shift(-1.0), d, spacing, &home);
+    let (near_min, mut near_path, near_home) = near_side(
+        disks,
+        start,
+        &saddle.coords,
+        saddle.energy,
+        &saddle.unstable_mode,
+        p,
+        false,
+    );
     if near_home {
         // Arrived within the identity tolerance of the start: the path begins at the start itself.
         near_path.push(start.coords.clone());

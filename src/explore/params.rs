@@ -96,6 +96,23 @@ pub struct HandOff {
     /// negative modes fail it for thousands of iterations. None (the default): every `every`.
     #[serde(default)]
     pub backoff: Option<u64>,
+    /// Accept a refined saddle only if the descent from its near side (the start's side of its
+    /// unstable mode) comes back to the start; else the string climbs on, and a refinement that
+    /// lands on a saddle already refused is refused without another descent. The paper's string
+    /// cannot stop at a saddle whose path from the start crosses a lower barrier: as its images
+    /// relax, the lower barrier shows as a decrease of the energy along the string, which is
+    /// truncated there (model.md section 4), and it climbs to that barrier instead. A hand-off
+    /// can catch the climbing image near the higher saddle before that happens. The descent is the
+    /// near-side descent of [`connect`](crate::explore::connect), ended early once its energy is
+    /// below the start's. Fast mode's default since session 21: on the job's first 20 minima the
+    /// strings' unique saddles fall from 267 to 211 (paper mode: 196), the KS distance of their
+    /// barriers from paper mode's from 0.122 to 0.051, and with paper mode's kicks 90.4% of the
+    /// strings reach the saddle paper mode's string reaches (85.2% without), for 28% more force
+    /// evaluations per verified saddle; the paper job's edges whose near side returns to the start
+    /// rise from 75% to 93% (docs/performance.md, session 21). False (stores made before it): no
+    /// such check.
+    #[serde(default)]
+    pub near_side: bool,
 }
 
 /// The descent from a saddle to the minima on both sides (model.md section 5).
@@ -218,7 +235,8 @@ impl SearchParams {
     /// one step); a cap of 5000
     /// iterations; hand-off to P-RFO at index 1 (modes above -3e-5 not counted) once the
     /// climbing image's max force is below 1e-5, a P-RFO which may take 2 steps that raise |g|
-    /// and takes Newton steps without a decomposition once it is in the quadratic regime;
+    /// and takes Newton steps without a decomposition once it is in the quadratic regime, and a
+    /// hand-off only to a saddle whose near side descends back to the start;
     /// single descents with a Newton polish.
     /// Chosen on the tradeoff benchmark's minima with `examples/tune.rs` (3 minima x 128
     /// strings against paper mode's saddles; the numbers are in the README): the adaptive step
@@ -252,6 +270,7 @@ impl SearchParams {
                 min_overlap: 0.5,
                 max_move: 0.1,
                 backoff: Some(160),
+                near_side: true,
             }),
             refine: RefineParams {
                 uphill_steps: 2,
@@ -283,15 +302,26 @@ impl SearchParams {
     }
 
     /// The method's parameters for a system of `disks` disks: fast mode's iteration cap is
-    /// [`fast_climb_cap`]`(disks)`; the rest does not depend on the size.
+    /// [`fast_climb_cap`]`(disks)`, and it checks a hand-off's near side below
+    /// [`NEAR_SIDE_MAX_DISKS`]; the rest does not depend on the size.
     pub fn for_system(method: Method, disks: usize) -> Self {
         let mut p = Self::for_method(method);
         if method == Method::Fast {
             p.climb.max_iter = fast_climb_cap(disks);
+            if let Some(h) = p.hand_off.as_mut() {
+                h.near_side = disks < NEAR_SIDE_MAX_DISKS;
+            }
         }
         p
     }
 }
+
+/// Fast mode checks a hand-off's near side ([`HandOff::near_side`]) below this many disks. The
+/// check descends once per verified string: at 19 disks it costs the paper job a third more time,
+/// at 64 disks 45% more CPU per verified saddle, at 256 disks 73% more (64 strings of the scaling
+/// benchmark, session 21), where the descents' Newton polishes decompose dense Hessians. From 96
+/// disks on (where the Hessians' solvers switch to faer's) it is off unless a job sets it.
+pub const NEAR_SIDE_MAX_DISKS: usize = 96;
 
 /// Fast mode's iteration cap of a climbing string for `disks` disks: `5000 sqrt(disks / 19)`
 /// rounded up to a thousand, at least 5000 and at most 2e4 (the cap of every size before
@@ -316,16 +346,19 @@ mod tests {
             .map(|&n| SearchParams::for_system(Method::Fast, n).climb.max_iter)
             .collect();
         assert_eq!(caps, [5_000, 5_000, 6_000, 10_000, 19_000, 20_000, 20_000]);
-        // Nothing but the cap depends on the size.
-        for n in [19, 256] {
+        // Nothing but the cap and the near-side check depends on the size.
+        for n in [19, 95, 96, 256] {
             assert_eq!(SearchParams::for_system(Method::Paper, n), SearchParams::paper());
             let fast = SearchParams::for_system(Method::Fast, n);
+            let h = fast.hand_off.expect("fast mode hands off");
+            assert_eq!(h.near_side, n < NEAR_SIDE_MAX_DISKS, "{n} disks");
             assert_eq!(
                 SearchParams {
                     climb: ClimbParams {
                         max_iter: 5_000,
                         ..fast.climb
                     },
+                    hand_off: Some(HandOff { near_side: true, ..h }),
                     ..fast
                 },
                 SearchParams::fast()
