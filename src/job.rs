@@ -396,18 +396,20 @@ impl Job {
                 "must be between 1 and 1000000",
             ));
         }
-        check_params(&self.params, &disks, path)?;
-        if let Some(why) = batch_refused(self.strings_per_minimum, self.params.climb.images, disks.dim()) {
-            return Err(field(path, "strings_per_minimum", why));
-        }
+        check_params(&self.params, &disks, Some(self.strings_per_minimum), path)?;
         Ok(disks)
     }
 }
 
-/// The checks of a job file's `params` for `disks` (those of [`Job::check`] that do not need
-/// the rest of the job), for the benchmarks and examples that take parameters from the
-/// environment too: they accept nothing a job file refuses.
-pub fn check_params(p: &SearchParams, disks: &HertzDisks, path: &str) -> Result<(), JobError> {
+/// The checks of a job file's `params` for `disks` (those of [`Job::check`] that need no more of
+/// the job than its strings per minimum, when given), for the benchmarks and examples that take
+/// parameters from the environment too: they accept nothing a job file refuses.
+pub fn check_params(
+    p: &SearchParams,
+    disks: &HertzDisks,
+    strings_per_minimum: Option<u64>,
+    path: &str,
+) -> Result<(), JobError> {
     for (name, images) in [
         ("params.climb.images", p.climb.images),
         ("params.descent.images", p.descent.images),
@@ -415,6 +417,9 @@ pub fn check_params(p: &SearchParams, disks: &HertzDisks, path: &str) -> Result<
         if let Some(why) = images_refused(images, disks.dim()) {
             return Err(field(path, name, why));
         }
+    }
+    if let Some(why) = strings_per_minimum.and_then(|k| batch_refused(k, p.climb.images, disks.dim())) {
+        return Err(field(path, "strings_per_minimum", why));
     }
     if !(p.climb.nu.is_finite() && p.climb.nu > 1.0) {
         return Err(field(
@@ -552,7 +557,7 @@ mod tests {
     }
 
     #[test]
-    fn hand_off_near_side_is_a_job_parameter_and_absent_means_off() {
+    fn hand_off_near_side_is_a_job_parameter_on_below_96_disks_and_off_in_old_stores() {
         let fast = SearchParams::fast().hand_off.expect("fast mode hands off");
         let text = format!(
             r#"{{"name": "t", "seed": 1, "start": {{"random_seed": 1}}, "explored_minima": 1,

@@ -827,7 +827,8 @@ fn near_sides(p: &SearchParams, strings: u64) -> Vec<(Vec<f64>, bool)> {
 }
 
 /// `hand_off.near_side`: a refined saddle is handed off only if the descent from its near side
-/// comes back to the start. From the tradeoff benchmark's second minimum, 64 strings: without the
+/// comes back to the start. From the tradeoff benchmark's second minimum (its strings seeded as
+/// minimum 0), 64 strings: without the
 /// check 5 of fast mode's 19 unique saddles lead elsewhere on their near side; with it none of its
 /// 14 does, and each is one of those found without it.
 #[test]

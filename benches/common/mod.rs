@@ -82,7 +82,7 @@ pub fn params_with(method: Method, disks: &HertzDisks, var: &str) -> SearchParam
         .map(|text| serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("{var} is not JSON: {e}"))));
     let p = hydra_batch::job::method_params(method, disks.n(), over.as_ref(), var)
         .unwrap_or_else(|e| fail(e.to_string()));
-    hydra_batch::job::check_params(&p, disks, var).unwrap_or_else(|e| fail(e.to_string()));
+    hydra_batch::job::check_params(&p, disks, None, var).unwrap_or_else(|e| fail(e.to_string()));
     p
 }
 

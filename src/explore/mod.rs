@@ -775,7 +775,8 @@ fn off_saddle(disks: &HertzDisks, x: &[f64], energy: f64, v: &[f64], sign: f64, 
 /// from the start), sampled along the way, and whether it came back to `start`. It only has to
 /// show that: it stops as soon as every non-rattler of the start is within the identity
 /// tolerance of its place there, and with `below_ends` (the hand-off's check, which needs no
-/// minimum) as soon as its energy is below the start's, which a flow to the start never is.
+/// minimum) as soon as it is elsewhere with an energy below the start's, which a flow to the
+/// start never reaches.
 fn near_side(
     disks: &HertzDisks,
     start: &MinimumState,
@@ -788,18 +789,23 @@ fn near_side(
     let (d, tol) = (&p.descent, p.identity.tol);
     let start_disks: Vec<usize> = start.jamming.non_rattlers();
     let below = std::cell::Cell::new(false);
+    // Energies evaluated by the `below_ends` test (counted as force evaluations).
+    let energies = std::cell::Cell::new(0u64);
     let home = |x: &[f64]| {
-        if below_ends && disks.energy(x) < start.energy - 1e-12 * start.energy.abs() {
-            below.set(true);
-            return true;
-        }
-        start_disks.iter().all(|&i| {
+        let back = start_disks.iter().all(|&i| {
             let (dx, dy) = (
                 x[2 * i] - start.coords[2 * i],
                 x[2 * i + 1] - start.coords[2 * i + 1],
             );
             dx * dx + dy * dy < tol
-        })
+        });
+        if back || !below_ends {
+            return back;
+        }
+        energies.set(energies.get() + 1);
+        let gone = disks.energy(x) < start.energy - 1e-12 * start.energy.abs();
+        below.set(gone);
+        gone
     };
     let spacing = 0.2 * d.push.max(1e-3);
     let (m, path, there) = descend(
@@ -809,6 +815,10 @@ fn near_side(
         spacing,
         &home,
     );
+    let m = Minimized {
+        force_evals: m.force_evals + energies.get(),
+        ..m
+    };
     (m, path, there && !below.get())
 }
 

@@ -104,13 +104,14 @@ pub struct HandOff {
     /// truncated there (model.md section 4), and it climbs to that barrier instead. A hand-off
     /// can catch the climbing image near the higher saddle before that happens. The descent is the
     /// near-side descent of [`connect`](crate::explore::connect), ended early once its energy is
-    /// below the start's. Fast mode's default since session 21: on the job's first 20 minima the
-    /// strings' unique saddles fall from 267 to 211 (paper mode: 196), the KS distance of their
-    /// barriers from paper mode's from 0.122 to 0.051, and with paper mode's kicks 90.4% of the
-    /// strings reach the saddle paper mode's string reaches (85.2% without), for 28% more force
-    /// evaluations per verified saddle; the paper job's edges whose near side returns to the start
-    /// rise from 75% to 93% (docs/performance.md, session 21). False (stores made before it): no
-    /// such check.
+    /// below the start's. Fast mode's default below [`NEAR_SIDE_MAX_DISKS`] since session 21: on
+    /// the job's first 20 minima (saddles told apart with `floppy: contacts`) the strings' unique
+    /// saddles fall from 267 to 211 (paper mode: 196), the KS distance of their barriers from
+    /// paper mode's from 0.122 to 0.051, and with paper mode's kicks 90.4% of the strings that
+    /// both modes verify reach the saddle paper mode's string reaches (85.2% without), for about
+    /// 31% more force evaluations per verified saddle; the paper job's edges whose near side
+    /// returns to the start rise from 75% to 93% (docs/performance.md, session 21). False (stores
+    /// made before it): no such check.
     #[serde(default)]
     pub near_side: bool,
 }
@@ -318,9 +319,10 @@ impl SearchParams {
 
 /// Fast mode checks a hand-off's near side ([`HandOff::near_side`]) below this many disks. The
 /// check descends once per verified string: at 19 disks it costs the paper job a third more time,
-/// at 64 disks 45% more CPU per verified saddle, at 256 disks 73% more (64 strings of the scaling
-/// benchmark, session 21), where the descents' Newton polishes decompose dense Hessians. From 96
-/// disks on (where the Hessians' solvers switch to faer's) it is off unless a job sets it.
+/// at 64 disks 45% more CPU per verified saddle, at 256 disks 74% more (64 strings of the scaling
+/// benchmark, session 21), where the descents' Newton polishes decompose dense Hessians. No size
+/// between 64 and 256 was measured: 96, where the Hessians' solvers switch to faer's, is a
+/// choice, not a measured crossover. From there on the check is off unless a job sets it.
 pub const NEAR_SIDE_MAX_DISKS: usize = 96;
 
 /// Fast mode's iteration cap of a climbing string for `disks` disks: `5000 sqrt(disks / 19)`
