@@ -17,6 +17,10 @@ use hydra_batch::numerics::linalg::{eigenvalues, spectrum};
 use hydra_batch::numerics::saddle::{count_negative, refine_saddle, refine_saddle_from, RefineParams};
 use hydra_batch::numerics::string::{climb, ClimbParams, StringStop};
 use rayon::prelude::*;
+
+#[path = "../benches/common/mod.rs"]
+#[allow(dead_code)] // (uses the benchmark's minima only)
+mod bench_common;
 use serde_json::Value;
 use std::time::Instant;
 
@@ -779,29 +783,11 @@ fn newton_tail_ends_strings_where_p_rfo_does() {
     assert!(c.verified >= 24, "only {} of 32 strings verified", c.verified);
 }
 
-/// The tradeoff benchmark's second minimum: the first jammed one from random starts 1, 2, ...
-fn first_random_minimum(disks: &HertzDisks) -> MinimumState {
-    let mp = hydra_batch::explore::MinimizeParams::for_method(Method::Fast);
-    (1..)
-        .map(|seed| {
-            hydra_batch::explore::find_minimum(
-                disks,
-                &hydra_batch::explore::random_configuration(disks, seed),
-                &mp,
-            )
-        })
-        .find_map(|m| {
-            let s = characterise(disks, &m.x);
-            (m.converged && s.label() == jamming::Label::Jammed).then_some(s)
-        })
-        .expect("a jammed minimum")
-}
-
-/// Unique saddles of `strings` strings from that minimum under `p` (seed 1), with
-/// whether the descent from each one's near side comes back to the start.
+/// Unique saddles of `strings` strings from the tradeoff benchmark's second minimum under `p`
+/// (seed 1), with whether the descent from each one's near side comes back to the start.
 fn near_sides(p: &SearchParams, strings: u64) -> Vec<(Vec<f64>, bool)> {
     let disks = HertzDisks::paper();
-    let start = first_random_minimum(&disks);
+    let start = bench_common::minima(&disks, 2).remove(1);
     let attempts: Vec<StringAttempt> = StringSlot::all(1, 0, strings)
         .into_par_iter()
         .map(|slot| run_string(&disks, &start, p, slot))

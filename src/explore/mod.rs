@@ -16,7 +16,7 @@ use crate::model::{max_abs, HertzDisks, Landscape, PairList};
 use crate::numerics::flow;
 use crate::numerics::identity::Identity;
 use crate::numerics::jamming::{self, Jamming, Label};
-use crate::numerics::linalg::{count_below, dot, eigenvalues, spectrum};
+use crate::numerics::linalg::{count_below, dot, eigenvalues, spectrum, Spectrum};
 use crate::numerics::minimize::{self, Minimized, NewtonTarget};
 use crate::numerics::saddle::{count_negative, refine_saddle, refine_saddle_from};
 use crate::numerics::string::{self, Images, StringStop};
@@ -304,6 +304,16 @@ fn stratification(mut candidates: Vec<usize>, slot: StringSlot) -> (Vec<usize>, 
     (candidates, phases)
 }
 
+/// The eigenvector of the lowest eigenvalue, oriented along `tau` (`v . tau >= 0`): a saddle's
+/// unstable mode pointing away from the start.
+fn lowest_mode_along(s: &Spectrum, tau: &[f64]) -> Vec<f64> {
+    let mut v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
+    if dot(&v, tau) < 0.0 {
+        v.iter_mut().for_each(|a| *a = -*a);
+    }
+    v
+}
+
 /// Whether every disk centre of `x` is inside the box.
 fn in_box(disks: &HertzDisks) -> impl Fn(&[f64]) -> bool + '_ {
     let (lx, ly) = disks.box_size();
@@ -376,11 +386,7 @@ pub fn run_string(
                         .iter()
                         .any(|r| Identity::max_displacement2(&refined.x, r) < p.identity.tol);
                     let home = !again && {
-                        let s = spectrum(disks.hessian(&refined.x));
-                        let mut v: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
-                        if dot(&v, tau) < 0.0 {
-                            v.iter_mut().for_each(|a| *a = -*a);
-                        }
+                        let v = lowest_mode_along(&spectrum(disks.hessian(&refined.x)), tau);
                         let (m, _, home) = near_side(disks, start, &refined.x, refined.energy, &v, p, true);
                         cost.0 += m.iterations;
                         cost.1 += m.force_evals;
@@ -476,10 +482,7 @@ pub fn run_string(
             } else {
                 let s = spectrum(disks.hessian(&refined.x));
                 let index = count_negative(&s.values, p.negative_tol);
-                let mut mode: Vec<f64> = s.vectors.column(0).iter().cloned().collect();
-                if dot(&mode, &tau) < 0.0 {
-                    mode.iter_mut().for_each(|a| *a = -*a);
-                }
+                let mode = lowest_mode_along(&s, &tau);
                 attempt.saddle = Some(SaddlePoint {
                     coords: refined.x,
                     energy: refined.energy,

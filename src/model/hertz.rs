@@ -530,19 +530,32 @@ impl HertzDisks {
     /// for the right/top wall.
     #[inline]
     fn for_each_wall(&self, x: &[f64], mut visit: impl FnMut(usize, usize, f64, f64)) {
-        for (i, &r) in self.radii.iter().enumerate() {
-            for (axis, side) in [(0, self.lx), (1, self.ly)] {
-                let q = x[2 * i + axis];
-                let low = r - q;
-                if low > 0.0 {
-                    visit(i, axis, -1.0, low);
-                }
-                let high = r - (side - q);
-                if high > 0.0 {
-                    visit(i, axis, 1.0, high);
-                }
+        for i in 0..self.radii.len() {
+            self.for_each_wall_of(x, i, |axis, sign, w| visit(i, axis, sign, w));
+        }
+    }
+
+    /// [`for_each_wall`](Self::for_each_wall) for disk `i` alone: `visit(axis, sign, w)`.
+    #[inline]
+    fn for_each_wall_of(&self, x: &[f64], i: usize, mut visit: impl FnMut(usize, f64, f64)) {
+        let r = self.radii[i];
+        for (axis, side) in [(0, self.lx), (1, self.ly)] {
+            let q = x[2 * i + axis];
+            let low = r - q;
+            if low > 0.0 {
+                visit(axis, -1.0, low);
+            }
+            let high = r - (side - q);
+            if high > 0.0 {
+                visit(axis, 1.0, high);
             }
         }
+    }
+
+    /// The force `kappa delta^(5/4)` of a pair that overlaps by `delta`.
+    #[inline]
+    fn pair_force(&self, delta: f64) -> f64 {
+        self.kappa * delta * quarter(delta)
     }
 
     /// Every contact: overlapping pairs `(i, j)` with `i < j`, and wall contacts.
@@ -568,8 +581,7 @@ impl HertzDisks {
     pub fn bearing(&self, x: &[f64], min_force: f64) -> Vec<bool> {
         let mut out = vec![false; self.radii.len()];
         self.for_each_overlap(x, |i, j, _, _, r2, s| {
-            let delta = s - r2.sqrt();
-            if self.kappa * delta * quarter(delta) > min_force {
+            if self.pair_force(s - r2.sqrt()) > min_force {
                 out[i] = true;
                 out[j] = true;
             }
@@ -586,21 +598,15 @@ impl HertzDisks {
     /// `i` of [`bearing`](Self::bearing), by a scan of `i`'s pairs alone (`O(N)`), for a caller
     /// that asks about a few disks.
     pub fn presses(&self, x: &[f64], i: usize, min_force: f64) -> bool {
-        let force = |delta: f64| self.kappa * delta * quarter(delta);
         // (The operations of the pair search, with the lower index first.)
         let pair = |j: usize| {
             let (a, b) = (i.min(j), i.max(j));
             let (dx, dy) = (x[2 * a] - x[2 * b], x[2 * a + 1] - x[2 * b + 1]);
             let (r2, s) = (dx * dx + dy * dy, (self.radii[a] + 0.0) + self.radii[b]);
-            r2 < s * s && force(s - r2.sqrt()) > min_force
+            r2 < s * s && self.pair_force(s - r2.sqrt()) > min_force
         };
-        let r = self.radii[i];
-        let wall = [(x[2 * i], self.lx), (x[2 * i + 1], self.ly)]
-            .into_iter()
-            .any(|(q, side)| {
-                let (low, high) = (r - q, r - (side - q));
-                (low > 0.0 && self.kappa * low > min_force) || (high > 0.0 && self.kappa * high > min_force)
-            });
+        let mut wall = false;
+        self.for_each_wall_of(x, i, |_, _, w| wall |= self.kappa * w > min_force);
         wall || (0..self.radii.len()).any(|j| j != i && pair(j))
     }
 

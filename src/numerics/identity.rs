@@ -92,9 +92,8 @@ fn finite(x: &[f64], i: usize) -> bool {
 /// of the first moved disk's pairs, not a pair search of both (the runner compares each new
 /// state with every known one).
 fn same_pressed(disks: &HertzDisks, a: &[f64], b: &[f64], tol: f64) -> bool {
-    let n = a.len() / 2;
-    let moved: Vec<usize> = (0..n).filter(|&i| !stayed(a, b, i, tol)).collect();
-    if moved.is_empty() {
+    let mut moved = (0..a.len() / 2).filter(|&i| !stayed(a, b, i, tol)).peekable();
+    if moved.peek().is_none() {
         return true;
     }
     let free = |i: usize| {
@@ -103,7 +102,7 @@ fn same_pressed(disks: &HertzDisks, a: &[f64], b: &[f64], tol: f64) -> bool {
             && !disks.presses(a, i, BEARING_FORCE)
             && !disks.presses(b, i, BEARING_FORCE)
     };
-    moved.into_iter().all(free)
+    moved.all(free)
         && (disks.bearing(a, BEARING_FORCE).contains(&true)
             || disks.bearing(b, BEARING_FORCE).contains(&true))
 }
@@ -179,6 +178,13 @@ mod tests {
         }
     }
 
+    /// `x` with coordinate `k` set to `v`.
+    fn set(x: &[f64], k: usize, v: f64) -> Vec<f64> {
+        let mut y = x.to_vec();
+        y[k] = v;
+        y
+    }
+
     /// Under both choices: `a` is itself, and `b` is another state.
     fn apart_under_both(disks: &HertzDisks, a: &[f64], b: &[f64]) {
         for floppy in [Floppy::AllDisks, Floppy::Contacts] {
@@ -190,25 +196,18 @@ mod tests {
     #[test]
     fn floppy_configurations_compare_all_disks_or_the_pressed_ones() {
         let (disks, a) = system();
-        let mut free_moved = a.clone();
-        free_moved[5] = 0.6;
+        let free_moved = set(&a, 5, 0.6);
         assert!(!same(with(Floppy::AllDisks), &disks, &a, &free_moved));
         assert!(same(with(Floppy::Contacts), &disks, &a, &free_moved));
         // A pressed disk that moves by 0.02 (still pressing) makes another state under both.
-        let mut pressed_moved = a.clone();
-        pressed_moved[1] = 0.52;
-        apart_under_both(&disks, &a, &pressed_moved);
+        apart_under_both(&disks, &a, &set(&a, 1, 0.52));
     }
 
     #[test]
     fn a_disk_that_only_grazes_is_free_and_one_that_presses_is_not() {
         let (disks, a) = system();
         // Disk 2 against the left wall with w = 1e-13 (force 1e-13), then w = 1e-10.
-        let at_wall = |w: f64| {
-            let mut x = a.clone();
-            x[4] = 0.1 - w;
-            x
-        };
+        let at_wall = |w: f64| set(&a, 4, 0.1 - w);
         assert_eq!(disks.bearing(&at_wall(1e-13), BEARING_FORCE), [true, true, false]);
         assert_eq!(disks.bearing(&at_wall(1e-10), BEARING_FORCE), [true, true, true]);
         let contacts = with(Floppy::Contacts);
@@ -228,16 +227,13 @@ mod tests {
     fn without_a_pressed_disk_all_disks_are_compared() {
         let (disks, _) = system();
         let apart = vec![0.2, 0.2, 0.5, 0.5, 0.8, 0.8];
-        let mut moved = apart.clone();
-        moved[5] = 0.7;
-        apart_under_both(&disks, &apart, &moved);
+        apart_under_both(&disks, &apart, &set(&apart, 5, 0.7));
     }
 
     #[test]
     fn a_free_disk_with_a_non_finite_coordinate_is_never_the_same() {
         let (disks, a) = system();
-        let mut b = a.clone();
-        b[4] = f64::NAN;
+        let b = set(&a, 4, f64::NAN);
         let all = vec![true; 3];
         assert!(!with(Floppy::Contacts).same(&disks, &a, &all, &b, &all));
         assert!(!with(Floppy::Contacts).same(&disks, &b, &all, &a, &all));
@@ -248,8 +244,7 @@ mod tests {
         let (disks, a) = system();
         // The pressed disk 1 moves by 0.05: with disk 0 a non-rattler in one of them, only disk
         // 0 is compared, whatever the choice; without, the pressed disk 1 is.
-        let mut b = a.clone();
-        b[3] = 0.55;
+        let b = set(&a, 3, 0.55);
         let (mut ra, rb) = (vec![true; 3], vec![true; 3]);
         ra[0] = false;
         for floppy in [Floppy::AllDisks, Floppy::Contacts] {
