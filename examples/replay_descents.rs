@@ -82,6 +82,7 @@ fn main() -> anyhow::Result<()> {
                     unstable_mode: mode,
                 }),
                 images: None,
+                near_side: None,
             };
             (characterise(&disks, from), attempt)
         })

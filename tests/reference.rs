@@ -842,3 +842,63 @@ fn near_side_check_keeps_saddles_that_border_the_start() {
         .iter()
         .all(|(x, _)| without.iter().any(|(y, _)| same(&disks, x, y))));
 }
+
+/// A near side that the hand-off's check followed home serves `connect` as it is: the edge is
+/// the one a fresh descent gives (the check's early exit below the start's energy cannot have
+/// fired on a descent that came home), and its cost, already the string's, is not counted again.
+#[test]
+fn the_checks_near_side_serves_the_connection_unchanged() {
+    let disks = HertzDisks::paper();
+    let start = bench_common::minima(&disks, 2).remove(1);
+    let p = SearchParams::fast();
+    let attempts: Vec<StringAttempt> = StringSlot::all(1, 0, 8)
+        .into_par_iter()
+        .map(|slot| run_string(&disks, &start, &p, slot))
+        .collect();
+    let checked: Vec<&StringAttempt> = attempts.iter().filter(|a| a.near_side.is_some()).collect();
+    assert!(
+        checked.len() >= 3,
+        "only {} of 8 strings kept a near side",
+        checked.len()
+    );
+    for a in checked {
+        let fresh = StringAttempt {
+            near_side: None,
+            ..a.clone()
+        };
+        let (reused, again) = (
+            connect(&disks, &start, a, &p).expect("a saddle connects"),
+            connect(&disks, &start, &fresh, &p).expect("a saddle connects"),
+        );
+        let descent = &a.near_side.as_ref().expect("kept").descent;
+        assert!(reused.near_is_start, "string {}", a.string);
+        assert_eq!(
+            (
+                &reused.far,
+                &reused.near,
+                reused.far_converged,
+                reused.one_transition_cuts
+            ),
+            (
+                &again.far,
+                &again.near,
+                again.far_converged,
+                again.one_transition_cuts
+            ),
+            "string {}",
+            a.string
+        );
+        assert_eq!(reused.path, again.path, "string {}", a.string);
+        assert_eq!(reused.path_energies, again.path_energies, "string {}", a.string);
+        assert_eq!(
+            (
+                reused.iterations + descent.iterations,
+                reused.force_evals + descent.force_evals,
+                reused.hessian_evals + descent.hessian_evals
+            ),
+            (again.iterations, again.force_evals, again.hessian_evals),
+            "string {}: the reused descent's cost",
+            a.string
+        );
+    }
+}

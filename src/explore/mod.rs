@@ -236,6 +236,21 @@ pub struct StringAttempt {
     /// The string when it stopped (the path from the minimum to the climbing image).
     #[serde(skip)]
     pub images: Option<Images>,
+    /// The near side of the saddle as the hand-off's check (`hand_off.near_side`) followed it
+    /// back to the start; [`connect`] takes it instead of descending again.
+    #[serde(skip)]
+    pub near_side: Option<NearSide>,
+}
+
+/// A descent from the near side of a saddle that came back to the start, and the unstable mode
+/// it left the saddle along (`saddle - push mode`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NearSide {
+    pub mode: Vec<f64>,
+    pub descent: Minimized,
+    /// The descent's samples, from the point off the saddle to the last one (within the identity
+    /// tolerance of the start).
+    pub path: Vec<Vec<f64>>,
 }
 
 impl StringAttempt {
@@ -245,6 +260,7 @@ impl StringAttempt {
     pub fn without_unused_path(mut self) -> Self {
         if self.outcome != Outcome::Saddle {
             self.images = None;
+            self.near_side = None;
         }
         self
     }
@@ -339,8 +355,10 @@ pub fn run_string(
     // Cost of the refinements tried during the climb, and the one that succeeded.
     let mut cost = (0u64, 0u64, 0u64);
     let mut handed: Option<Minimized> = None;
-    // Saddles a hand-off refined but `hand_off.near_side` refused.
+    // Saddles a hand-off refined but `hand_off.near_side` refused; for the one it accepted, the
+    // spectrum at it and the near side's descent.
     let mut refused: Vec<Vec<f64>> = Vec::new();
+    let mut checked: Option<(Spectrum, NearSide)> = None;
     let run = {
         let mut threshold = p.hand_off.map_or(0.0, |h| h.max_force);
         // Back-off: tests skipped before the next one, and the current interval (in tests).
@@ -386,11 +404,14 @@ pub fn run_string(
                         .iter()
                         .any(|r| Identity::max_displacement2(&refined.x, r) < p.identity.tol);
                     let home = !again && {
-                        let v = lowest_mode_along(&spectrum(disks.hessian(&refined.x)), tau);
-                        let (m, _, home) = near_side(disks, start, &refined.x, refined.energy, &v, p, true);
-                        cost.0 += m.iterations;
-                        cost.1 += m.force_evals;
-                        cost.2 += m.hessian_evals + 1;
+                        let s = spectrum(disks.hessian(&refined.x));
+                        let mode = lowest_mode_along(&s, tau);
+                        let (descent, path, home, energies) =
+                            near_side(disks, start, &refined.x, refined.energy, &mode, p, true);
+                        cost.0 += descent.iterations;
+                        cost.1 += descent.force_evals + energies;
+                        cost.2 += descent.hessian_evals + 1;
+                        checked = home.then_some((s, NearSide { mode, descent, path }));
                         home
                     };
                     if !home {
@@ -442,6 +463,7 @@ pub fn run_string(
         index_reference: None,
         saddle: None,
         images: None,
+        near_side: None,
     };
     attempt.outcome = match run.stop {
         StringStop::NotConverged => Outcome::NotConverged,
@@ -451,8 +473,9 @@ pub fn run_string(
         StringStop::Converged | StringStop::HandedOff => {
             let climbing = run.images.image(run.images.len() - 1).to_vec();
             let tau = run.images.end_tangent();
-            let refined = match handed {
-                Some(r) => r,
+            // An accepted check left the spectrum at the refined saddle (its Hessian counted there).
+            let (refined, checked) = match handed {
+                Some(r) => (r, checked),
                 None => {
                     let ev = eigenvalues(disks.hessian(&climbing));
                     attempt.index_reference = Some(count_negative(&ev, p.reference_negative_tol));
@@ -460,10 +483,9 @@ pub fn run_string(
                     attempt.iterations += r.iterations;
                     attempt.force_evals += r.force_evals;
                     attempt.hessian_evals += r.hessian_evals + 1;
-                    r
+                    (r, None)
                 }
             };
-            attempt.hessian_evals += 1;
             let (rattlers, _) = jamming::rattlers(disks, &refined.x);
             let (climbing_rattlers, _) = jamming::rattlers(disks, &climbing);
             let near = run.stop == StringStop::HandedOff
@@ -480,9 +502,18 @@ pub fn run_string(
                 );
                 Outcome::RefineFailed
             } else {
-                let s = spectrum(disks.hessian(&refined.x));
+                let (s, near) = checked.map_or_else(
+                    || {
+                        attempt.hessian_evals += 1;
+                        (spectrum(disks.hessian(&refined.x)), None)
+                    },
+                    |(s, n)| (s, Some(n)),
+                );
                 let index = count_negative(&s.values, p.negative_tol);
                 let mode = lowest_mode_along(&s, &tau);
+                // The check's descent is this saddle's near side if it left along the same mode
+                // (the string's final tangent orients it as the check's did).
+                attempt.near_side = near.filter(|n| n.mode == mode);
                 attempt.saddle = Some(SaddlePoint {
                     coords: refined.x,
                     energy: refined.energy,
@@ -581,6 +612,8 @@ pub struct Connection {
     /// Images from the starting minimum over the saddle to the far minimum.
     pub path: Vec<Vec<f64>>,
     pub path_energies: Vec<f64>,
+    /// The cost of both descents, except a near side taken from the hand-off's check
+    /// ([`StringAttempt::near_side`]), whose cost is the string's.
     pub iterations: u64,
     pub force_evals: u64,
     /// Hessians of both descents: ROS2's factorisations and the Newton polishes
@@ -775,7 +808,8 @@ fn off_saddle(disks: &HertzDisks, x: &[f64], energy: f64, v: &[f64], sign: f64, 
 }
 
 /// The descent from the near side of a saddle (`x - push v`, `v` its unstable mode oriented away
-/// from the start), sampled along the way, and whether it came back to `start`. It only has to
+/// from the start), sampled along the way, whether it came back to `start`, and the energies the
+/// `below_ends` test evaluated (not in the descent's `force_evals`). It only has to
 /// show that: it stops as soon as every non-rattler of the start is within the identity
 /// tolerance of its place there, and with `below_ends` (the hand-off's check, which needs no
 /// minimum) as soon as it is elsewhere with an energy below the start's, which a flow to the
@@ -788,11 +822,11 @@ fn near_side(
     v: &[f64],
     p: &SearchParams,
     below_ends: bool,
-) -> (Minimized, Vec<Vec<f64>>, bool) {
+) -> (Minimized, Vec<Vec<f64>>, bool, u64) {
     let (d, tol) = (&p.descent, p.identity.tol);
     let start_disks: Vec<usize> = start.jamming.non_rattlers();
     let below = std::cell::Cell::new(false);
-    // Energies evaluated by the `below_ends` test (counted as force evaluations).
+    // Energies evaluated by the `below_ends` test.
     let energies = std::cell::Cell::new(0u64);
     let home = |x: &[f64]| {
         let back = start_disks.iter().all(|&i| {
@@ -818,11 +852,7 @@ fn near_side(
         spacing,
         &home,
     );
-    let m = Minimized {
-        force_evals: m.force_evals + energies.get(),
-        ..m
-    };
-    (m, path, there && !below.get())
+    (m, path, there && !below.get(), energies.get())
 }
 
 /// Follow a verified saddle down to the minimum on its far side (model.md section 5).
@@ -834,7 +864,8 @@ fn near_side(
 /// - `Method::Fast`: gradient descent from `saddle + push v` (v the unstable mode, oriented
 ///   away from the start) with a Newton polish at the end.
 ///
-/// In both, the near side is checked by a descent from `saddle - push v`.
+/// In both, the near side is checked by a descent from `saddle - push v`, or taken from the
+/// attempt when the hand-off's check already followed it home along the same `v`.
 pub fn connect(
     disks: &HertzDisks,
     start: &MinimumState,
@@ -856,22 +887,32 @@ pub fn connect(
     };
     let spacing = 0.2 * d.push.max(1e-3);
     let start_disks: Vec<usize> = start.jamming.non_rattlers();
-    let (near_min, mut near_path, near_home) = near_side(
-        disks,
-        start,
-        &saddle.coords,
-        saddle.energy,
-        &saddle.unstable_mode,
-        p,
-        false,
-    );
+    // The hand-off's check may have followed this near side home already: the same descent
+    // (its early exit below the start's energy did not fire), with its cost in the string's.
+    let (near_min, mut near_path, near_home, counted) = match &attempt.near_side {
+        Some(n) if n.mode == saddle.unstable_mode => (n.descent.clone(), n.path.clone(), true, false),
+        _ => {
+            let (m, path, home, _) = near_side(
+                disks,
+                start,
+                &saddle.coords,
+                saddle.energy,
+                &saddle.unstable_mode,
+                p,
+                false,
+            );
+            (m, path, home, true)
+        }
+    };
     if near_home {
         // Arrived within the identity tolerance of the start: the path begins at the start itself.
         near_path.push(start.coords.clone());
     }
-    let mut iterations = near_min.iterations;
-    let mut force_evals = near_min.force_evals;
-    let mut hessian_evals = near_min.hessian_evals;
+    let (mut iterations, mut force_evals, mut hessian_evals) = if counted {
+        (near_min.iterations, near_min.force_evals, near_min.hessian_evals)
+    } else {
+        (0, 0, 0)
+    };
     let mut cuts = 0;
     let (far_x, far_converged, mut path, mut energies) = match p.method {
         Method::Fast => {
