@@ -840,9 +840,15 @@ fn check_sql_formats(db: &Path) {
         .map(|r| r.unwrap())
         .collect();
 
-    // JSON: numbers exact, NULL as null.
+    // JSON: numbers exact, NULL as null, keys in the SELECT's order.
     let out = ok(&["sql", "--db", s(db), "--format", "json", q]);
     let list: Vec<serde_json::Value> = serde_json::from_str(&out.stdout).expect("sql json parses");
+    let at = |key: &str| out.stdout.find(&format!("\"{key}\":")).expect("a key");
+    assert!(
+        at("id") < at("energy") && at("energy") < at("coords") && at("parent") < at("label"),
+        "keys out of the SELECT's order:\n{}",
+        &out.stdout[..out.stdout.len().min(300)]
+    );
     assert_eq!(list.len(), want.len());
     for (v, (id, energy, coords, parent, label)) in list.iter().zip(&want) {
         assert_eq!(v["id"].as_i64(), Some(*id));
@@ -857,7 +863,7 @@ fn check_sql_formats(db: &Path) {
         assert_eq!(v["label"].as_str(), Some(label.as_str()));
     }
 
-    // CSV: a header, quoted coords, reals that parse back exactly, NULL as NULL.
+    // CSV: a header, quoted coords, reals that parse back exactly, NULL as an empty field.
     let out = ok(&["sql", "--db", s(db), "--format", "csv", q]);
     let table = parse_csv(&out.stdout);
     assert_eq!(table[0], ["id", "energy", "coords", "parent", "label"]);
@@ -871,7 +877,7 @@ fn check_sql_formats(db: &Path) {
             r[1]
         );
         assert_eq!(&r[2], coords);
-        assert_eq!(r[3], parent.map_or("NULL".into(), |p| p.to_string()));
+        assert_eq!(r[3], parent.map_or(String::new(), |p| p.to_string()));
         assert_eq!(&r[4], label);
     }
     assert!(
@@ -2162,6 +2168,68 @@ fn refuses_a_stored_job_that_init_would_refuse() {
         }
         assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
     }
+}
+
+/// A stored job that does not read as a job at all (not JSON, or a field no version wrote) is bad
+/// input as a wrong job file is: exit 2 with the parser's message, for every command that reads it,
+/// and nothing changed.
+#[test]
+fn refuses_a_stored_job_that_does_not_parse() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, edit, want) in [
+        (
+            "garbage.db",
+            "UPDATE job SET resolved = 'garbage'",
+            "the stored job does not parse",
+        ),
+        (
+            "unknown.db",
+            "UPDATE job SET resolved = json_set(resolved, '$.zzz', 1)",
+            "unknown field `zzz`",
+        ),
+    ] {
+        let db = init_store(dir.path(), &data("tiny.json"), name);
+        {
+            let c = Connection::open(&db).unwrap();
+            c.execute(edit, []).unwrap();
+            c.close().unwrap();
+        }
+        for args in [
+            vec!["run", "--db", s(&db), "--workers", "1", "--quiet"],
+            vec!["resume", "--db", s(&db), "--workers", "1", "--quiet"],
+            vec!["status", "--db", s(&db)],
+        ] {
+            let out = refused(&args, 2, want, &[&db]);
+            assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
+        }
+    }
+}
+
+/// Another connection holding SQLite's write lock past the store's busy timeout (10 s) makes
+/// `run` stop as a leased store does: exit 4, a message that says so, and nothing written. The
+/// same store then says, when a claim is left without a live run, that `resume` explores it again.
+#[test]
+fn a_store_locked_by_another_connection_is_busy() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = init_store(dir.path(), &data("tiny.json"), "x.db");
+    let c = Connection::open(&db).unwrap();
+    c.execute_batch("BEGIN IMMEDIATE").unwrap();
+    refused(
+        &["run", "--db", s(&db), "--workers", "1", "--quiet"],
+        4,
+        "another connection holds a write lock",
+        &[&db],
+    );
+    c.execute_batch("ROLLBACK").unwrap();
+    // What a run killed after its claim leaves (a claim, no lease held).
+    c.execute("UPDATE queue SET state = 'claimed'", []).unwrap();
+    c.close().unwrap();
+    let text = ok(&["status", "--db", s(&db)]).stdout;
+    assert!(
+        text.contains("claimed 1 by a run that stopped; `resume` explores them again")
+            && text.contains("running  no"),
+        "{text}"
+    );
 }
 
 /// BUG: on a store where nothing is left to explore (queue empty, budget not reached) `status`

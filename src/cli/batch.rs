@@ -70,8 +70,21 @@ fn store_error(e: StoreError) -> CliError {
         | StoreError::NotOurs(..)
         | StoreError::NoDirectory(..)
         | StoreError::ReadOnly(_)
-        | StoreError::Newer { .. } => CliError::Usage(e.to_string()),
+        | StoreError::Newer { .. }
+        | StoreError::Job { .. } => CliError::Usage(e.to_string()),
         StoreError::Leased { .. } => CliError::Busy(e.to_string()),
+        // SQLite's own lock, held past the busy timeout by another connection (a `sqlite3` shell
+        // in a write transaction, say): busy as a leased store is, and nothing was written.
+        StoreError::Sqlite { ref source, .. }
+            if matches!(
+                source.sqlite_error_code(),
+                Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
+            ) =>
+        {
+            CliError::Busy(format!(
+                "{e} (another connection holds a write lock on the store; try again once it ends)"
+            ))
+        }
         other => CliError::Failure(other.into()),
     }
 }
@@ -232,8 +245,14 @@ pub fn status(args: StatusArgs) -> Result<(), CliError> {
         "job      {} (method {method}, {} strings per minimum)",
         job.name, job.strings_per_minimum
     );
+    // Claims without a live run are what a stopped run left: resume explores them again.
+    let stale = if running.is_none() && c.claimed > 0 {
+        " by a run that stopped; `resume` explores them again"
+    } else {
+        ""
+    };
     println!(
-        "explored {} of {} (queued {}, claimed {})",
+        "explored {} of {} (queued {}, claimed {}{stale})",
         c.explored, budget, c.queued, c.claimed
     );
     println!(
@@ -258,9 +277,10 @@ pub fn status(args: StatusArgs) -> Result<(), CliError> {
     );
     match eta {
         Some(s) if remaining > 0 => println!(
-            "rate     {:.1} minima per hour; about {:.0} s left",
+            "rate     {:.1} minima per hour; about {:.0} s left{}",
             rate * 3600.0,
-            s
+            s,
+            if running.is_some() { "" } else { " once resumed" }
         ),
         _ if c.explored >= budget => {
             println!("rate     {:.1} minima per hour; budget reached", rate * 3600.0)
@@ -339,14 +359,31 @@ pub fn sql(args: SqlArgs) -> Result<(), CliError> {
                 }
                 keys.push(key);
             }
-            let list: Vec<serde_json::Value> = rows
+            // Written by hand to keep the SELECT's column order (a JSON map sorts its keys).
+            let text =
+                |v: &serde_json::Value| serde_json::to_string(v).map_err(|e| CliError::Failure(e.into()));
+            let keys: Vec<String> = keys
                 .iter()
-                .map(|r| {
-                    serde_json::Value::Object(keys.iter().cloned().zip(r.iter().map(cell_json)).collect())
-                })
-                .collect();
-            out = serde_json::to_string_pretty(&list).map_err(|e| CliError::Failure(e.into()))?;
-            out.push('\n');
+                .map(|k| text(&k.as_str().into()))
+                .collect::<Result<_, _>>()?;
+            let mut objects = Vec::with_capacity(rows.len());
+            for r in &rows {
+                let fields: Vec<String> = keys
+                    .iter()
+                    .zip(r)
+                    .map(|(k, c)| Ok(format!("    {k}: {}", text(&cell_json(c))?)))
+                    .collect::<Result<_, CliError>>()?;
+                objects.push(if fields.is_empty() {
+                    "  {}".to_string()
+                } else {
+                    format!("  {{\n{}\n  }}", fields.join(",\n"))
+                });
+            }
+            out = if objects.is_empty() {
+                "[]\n".to_string()
+            } else {
+                format!("[\n{}\n]\n", objects.join(",\n"))
+            };
         }
         Format::Csv => {
             out.push_str(&names.iter().map(|n| csv_field(n)).collect::<Vec<_>>().join(","));
@@ -354,7 +391,11 @@ pub fn sql(args: SqlArgs) -> Result<(), CliError> {
             for r in &rows {
                 out.push_str(
                     &r.iter()
-                        .map(|c| csv_field(&cell_text(c)))
+                        // NULL is an empty field, as `sqlite3 -csv` and `export` write it.
+                        .map(|c| match c {
+                            Cell::Null => String::new(),
+                            c => csv_field(&cell_text(c)),
+                        })
                         .collect::<Vec<_>>()
                         .join(","),
                 );

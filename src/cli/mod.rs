@@ -18,7 +18,7 @@ pub mod exit {
     pub const USAGE: i32 = 2;
     /// Stopped by SIGINT or SIGTERM; everything committed is kept: `resume` carries on.
     pub const INTERRUPTED: i32 = 3;
-    /// Another run holds the store's lease.
+    /// Another run holds the store's lease, or another connection SQLite's write lock.
     pub const BUSY: i32 = 4;
 }
 

@@ -22,7 +22,7 @@ pub enum StateError {
     WrongLength { expected: usize, got: usize },
     #[error("coordinate {index} is not finite ({value})")]
     NotFinite { index: usize, value: f64 },
-    #[error("disk {disk} at ({x}, {y}) is outside the box [0, {lx}] x [0, {ly}]")]
+    #[error("disk {disk} at ({x:?}, {y:?}) is outside the box [0, {lx}] x [0, {ly}]")]
     OutsideBox {
         disk: usize,
         x: f64,

@@ -49,6 +49,10 @@ pub enum StoreError {
         wanted: String,
         found: String,
     },
+    /// The stored job is missing or does not read as a job (edited by hand, or written by
+    /// another program): bad input, like a wrong job file.
+    #[error("{path}: {message}")]
+    Job { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error("{path}: {source}")]
@@ -82,6 +86,7 @@ impl StoreError {
                 wanted,
                 found,
             },
+            StoreError::Job { message, .. } => StoreError::Job { path: to, message },
             StoreError::Invalid { message, .. } => StoreError::Invalid { path: to, message },
             StoreError::Sqlite { source, .. } => StoreError::Sqlite { path: to, source },
             other => other,
@@ -542,11 +547,11 @@ impl Store {
             .query_row("SELECT resolved FROM job WHERE id = 1", [], |r| r.get(0))
             .optional()
             .map_err(self.err())?
-            .ok_or_else(|| StoreError::Invalid {
+            .ok_or_else(|| StoreError::Job {
                 path: self.path.clone(),
                 message: "the store has no job".into(),
             })?;
-        serde_json::from_str(&text).map_err(|e| StoreError::Invalid {
+        serde_json::from_str(&text).map_err(|e| StoreError::Job {
             path: self.path.clone(),
             message: format!("the stored job does not parse: {e}"),
         })
