@@ -109,8 +109,12 @@ pub fn init(args: InitArgs) -> Result<(), CliError> {
             args.db.display()
         );
     } else {
+        // Seeds after `random_seed` are tried until one minimises to a jammed state (mod 2^64).
+        let from = summary
+            .start_seed
+            .map_or(String::new(), |s| format!(" from random seed {s}"));
         eprintln!(
-            "created {} for job {:?}: start minimum E = {:.6e} ({}, {} rattlers, max force {:.1e}); next: \
+            "created {} for job {:?}: start minimum{from} E = {:.6e} ({}, {} rattlers, max force {:.1e}); next: \
              hydra-batch run --db {}",
             args.db.display(),
             job.name,
