@@ -2170,9 +2170,9 @@ fn refuses_a_stored_job_that_init_would_refuse() {
     }
 }
 
-/// A stored job that does not read as a job at all (not JSON, or a field no version wrote) is bad
-/// input as a wrong job file is: exit 2 with the parser's message, for every command that reads it,
-/// and nothing changed.
+/// A stored job that does not read as a job at all (not JSON, a field no version wrote, not text,
+/// or no job row) is bad input as a wrong job file is: exit 2 with the parser's message, for every
+/// command that reads it, and nothing changed or written.
 #[test]
 fn refuses_a_stored_job_that_does_not_parse() {
     let dir = tempfile::tempdir().unwrap();
@@ -2187,8 +2187,15 @@ fn refuses_a_stored_job_that_does_not_parse() {
             "UPDATE job SET resolved = json_set(resolved, '$.zzz', 1)",
             "unknown field `zzz`",
         ),
+        (
+            "blob.db",
+            "UPDATE job SET resolved = x'7b7d'",
+            "the stored job is a blob",
+        ),
+        ("none.db", "DELETE FROM job", "the store has no job"),
     ] {
         let db = init_store(dir.path(), &data("tiny.json"), name);
+        let dest = dir.path().join(format!("{name}.out"));
         {
             let c = Connection::open(&db).unwrap();
             c.execute(edit, []).unwrap();
@@ -2198,9 +2205,12 @@ fn refuses_a_stored_job_that_does_not_parse() {
             vec!["run", "--db", s(&db), "--workers", "1", "--quiet"],
             vec!["resume", "--db", s(&db), "--workers", "1", "--quiet"],
             vec!["status", "--db", s(&db)],
+            vec!["report", "--db", s(&db), "--out", s(&dest)],
+            vec!["export", "--db", s(&db), "--format", "csv", "--out", s(&dest)],
         ] {
             let out = refused(&args, 2, want, &[&db]);
             assert!(!out.stderr.contains("panicked"), "{}", out.stderr);
+            assert!(!dest.exists(), "{args:?} wrote {}", dest.display());
         }
     }
 }
@@ -2221,12 +2231,28 @@ fn a_store_locked_by_another_connection_is_busy() {
         &[&db],
     );
     c.execute_batch("ROLLBACK").unwrap();
-    // What a run killed after its claim leaves (a claim, no lease held).
-    c.execute("UPDATE queue SET state = 'claimed'", []).unwrap();
     c.close().unwrap();
+    // What a run killed after its claims leaves (claims, no lease held), with work left: the
+    // budget raised past what tiny.json explores (3 minima, 4 more queued).
+    ok(&["run", "--db", s(&db), "--workers", "2", "--quiet"]);
+    let c = Connection::open(&db).unwrap();
+    c.execute_batch(
+        "UPDATE job SET resolved = json_set(resolved, '$.explored_minima', 50);
+         UPDATE queue SET state = 'claimed' WHERE state = 'queued';",
+    )
+    .unwrap();
+    let claimed: i64 = c
+        .query_row("SELECT COUNT(*) FROM queue WHERE state = 'claimed'", [], |r| {
+            r.get(0)
+        })
+        .unwrap();
+    c.close().unwrap();
+    assert!(claimed > 0, "tiny.json left nothing queued");
     let text = ok(&["status", "--db", s(&db)]).stdout;
     assert!(
-        text.contains("claimed 1 by a run that stopped; `resume` explores them again")
+        text.contains(&format!(
+            "claimed {claimed} by a run that stopped; `resume` explores them again"
+        )) && text.contains("s left once resumed")
             && text.contains("running  no"),
         "{text}"
     );

@@ -74,12 +74,11 @@ fn store_error(e: StoreError) -> CliError {
         | StoreError::Job { .. } => CliError::Usage(e.to_string()),
         StoreError::Leased { .. } => CliError::Busy(e.to_string()),
         // SQLite's own lock, held past the busy timeout by another connection (a `sqlite3` shell
-        // in a write transaction, say): busy as a leased store is, and nothing was written.
+        // in a write transaction, say): busy as a leased store is. The transaction that waited
+        // wrote nothing; what was committed before it is kept. (SQLITE_LOCKED, a conflict within
+        // one connection or a shared cache, would be a bug here and stays a failure.)
         StoreError::Sqlite { ref source, .. }
-            if matches!(
-                source.sqlite_error_code(),
-                Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
-            ) =>
+            if source.sqlite_error_code() == Some(rusqlite::ErrorCode::DatabaseBusy) =>
         {
             CliError::Busy(format!(
                 "{e} (another connection holds a write lock on the store; try again once it ends)"

@@ -68,7 +68,10 @@ impl ReportError {
         match self {
             ReportError::Store(e) => matches!(
                 e,
-                StoreError::Missing(_) | StoreError::NotOurs(..) | StoreError::Newer { .. }
+                StoreError::Missing(_)
+                    | StoreError::NotOurs(..)
+                    | StoreError::Newer { .. }
+                    | StoreError::Job { .. }
             ),
             ReportError::NoStores
             | ReportError::SameStore(..)

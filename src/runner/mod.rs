@@ -11,6 +11,7 @@
 use crate::explore::{self, MinimumState, Outcome, StringAttempt};
 use crate::job::{Job, Sampling};
 use crate::model::HertzDisks;
+use crate::numerics::identity::Identity;
 use crate::numerics::jamming::Label;
 use crate::numerics::minimize::Minimized;
 use crate::store::{
@@ -65,6 +66,38 @@ pub enum RunError {
         string: u64,
         message: String,
     },
+}
+
+/// Add a finished string to its minimum's batch, keeping a kept near side
+/// ([`StringAttempt::near_side`]) only if no lower string with one reached the same saddle: the
+/// commit gives saddles their ids in string order, so only the lowest can be new and descended by
+/// `connect`. Without this a batch would hold the near side of every string (paths of up to some
+/// 250 samples against the string's 16 images), most of them for saddles found many times.
+/// `checked` lists the strings that arrived with a near side, so the outcome does not depend on
+/// the order they arrive in (the identity rule is not transitive); dropping one too many costs
+/// `connect` a descent, never a different result.
+fn hold(
+    attempts: &mut Vec<StringAttempt>,
+    checked: &mut Vec<usize>,
+    mut a: StringAttempt,
+    disks: &HertzDisks,
+    identity: &Identity,
+) {
+    if let (Some(_), Some(s)) = (&a.near_side, &a.saddle) {
+        for &k in checked.iter() {
+            let b = &mut attempts[k];
+            let t = b.saddle.as_ref().expect("a near side comes with a saddle");
+            if identity.same(disks, &s.coords, &s.rattlers, &t.coords, &t.rattlers) {
+                if b.string < a.string {
+                    a.near_side = None;
+                } else {
+                    b.near_side = None;
+                }
+            }
+        }
+        checked.push(attempts.len());
+    }
+    attempts.push(a);
 }
 
 /// How to run.
@@ -250,10 +283,17 @@ fn explore_loop(
         min_bar.set_position(0);
         min_bar.reset_eta();
         let mut attempts: Vec<StringAttempt> = Vec::with_capacity(strings as usize);
+        let mut checked: Vec<usize> = Vec::new();
         while (attempts.len() as u64) < strings {
             match front.results.recv_timeout(Duration::from_millis(100)) {
                 Ok(Ok(a)) => {
-                    attempts.push(a.without_unused_path());
+                    hold(
+                        &mut attempts,
+                        &mut checked,
+                        a.without_unused_path(),
+                        disks,
+                        &params.identity,
+                    );
                     min_bar.inc(1);
                 }
                 Ok(Err((string, message))) => {
@@ -660,4 +700,91 @@ pub fn init(db: &Path, job: &Job, job_text: &str) -> Result<InitSummary, InitErr
     cleanup(&tmp);
     result?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::explore::{NearSide, SaddlePoint};
+
+    /// An attempt of string `string` that reached a saddle at `coords` and kept a near side.
+    fn checked_attempt(string: u64, coords: Vec<f64>) -> StringAttempt {
+        let n = coords.len();
+        let descent = Minimized {
+            x: coords.clone(),
+            energy: 0.0,
+            max_force: 0.0,
+            iterations: 1,
+            force_evals: 1,
+            hessian_evals: 0,
+            converged: false,
+        };
+        StringAttempt {
+            string,
+            seed: 0,
+            kick_disk: 0,
+            kick_theta: 0.0,
+            outcome: Outcome::Saddle,
+            iterations: 0,
+            force_evals: 0,
+            hessian_evals: 0,
+            truncations: 0,
+            seconds: 0.0,
+            index_reference: None,
+            saddle: Some(SaddlePoint {
+                coords: coords.clone(),
+                energy: 0.0,
+                max_force: 0.0,
+                index: 1,
+                lowest_eigenvalues: vec![-1.0],
+                rattlers: vec![false; n / 2],
+                unstable_mode: vec![0.0; n],
+            }),
+            images: None,
+            near_side: Some(NearSide {
+                mode: vec![0.0; n],
+                descent,
+                path: vec![coords],
+            }),
+        }
+    }
+
+    /// Which strings keep their near side does not depend on the order they arrive in, though the
+    /// identity rule is not transitive: of saddles A ~ B ~ C with A and C apart (disk 0 moved by
+    /// 0.008 and 0.016 against a tolerance of 0.01), strings 0, 1 and 2 keep only A's, in every
+    /// order; a string alone keeps its own.
+    #[test]
+    fn held_near_sides_do_not_depend_on_the_arrival_order() {
+        let disks = HertzDisks::paper();
+        let identity = Identity::default();
+        let base = crate::testdata::start_minimum();
+        let moved = |d: f64| {
+            let mut x = base.clone();
+            x[0] += d;
+            x
+        };
+        let saddles = [moved(0.0), moved(0.008), moved(0.016)];
+        assert!(identity.same(&disks, &saddles[0], &[false; 19], &saddles[1], &[false; 19]));
+        assert!(identity.same(&disks, &saddles[1], &[false; 19], &saddles[2], &[false; 19]));
+        assert!(!identity.same(&disks, &saddles[0], &[false; 19], &saddles[2], &[false; 19]));
+        for order in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+            let (mut attempts, mut checked) = (Vec::new(), Vec::new());
+            for &k in &order {
+                let a = checked_attempt(k as u64, saddles[k].clone());
+                hold(&mut attempts, &mut checked, a, &disks, &identity);
+            }
+            attempts.sort_by_key(|a| a.string);
+            let kept: Vec<bool> = attempts.iter().map(|a| a.near_side.is_some()).collect();
+            assert_eq!(kept, [true, false, false], "arrival order {order:?}");
+        }
+        let (mut attempts, mut checked) = (Vec::new(), Vec::new());
+        hold(
+            &mut attempts,
+            &mut checked,
+            checked_attempt(5, moved(0.1)),
+            &disks,
+            &identity,
+        );
+        assert!(attempts[0].near_side.is_some());
+    }
 }

@@ -542,19 +542,28 @@ impl Store {
 
     /// The resolved job.
     pub fn job(&self) -> Result<Job> {
-        let text: String = self
+        let bad = |message: String| StoreError::Job {
+            path: self.path.clone(),
+            message,
+        };
+        // Read as any value: a `resolved` that is not text (a blob written by hand) is a bad job,
+        // not an SQLite failure.
+        let value: rusqlite::types::Value = self
             .conn
             .query_row("SELECT resolved FROM job WHERE id = 1", [], |r| r.get(0))
             .optional()
             .map_err(self.err())?
-            .ok_or_else(|| StoreError::Job {
-                path: self.path.clone(),
-                message: "the store has no job".into(),
-            })?;
-        serde_json::from_str(&text).map_err(|e| StoreError::Job {
-            path: self.path.clone(),
-            message: format!("the stored job does not parse: {e}"),
-        })
+            .ok_or_else(|| bad("the store has no job".into()))?;
+        use rusqlite::types::Value;
+        let text = match value {
+            Value::Text(text) => text,
+            Value::Null => return Err(bad("the stored job is NULL".into())),
+            Value::Integer(_) | Value::Real(_) => {
+                return Err(bad("the stored job is a number, not JSON text".into()))
+            }
+            Value::Blob(_) => return Err(bad("the stored job is a blob, not JSON text".into())),
+        };
+        serde_json::from_str(&text).map_err(|e| bad(format!("the stored job does not parse: {e}")))
     }
 
     /// The job file as given at init.
