@@ -14,7 +14,7 @@
 mod common;
 
 use anyhow::Context;
-use hydra_batch::explore::{characterise, connect, Connection, Method, Outcome, SaddlePoint, StringAttempt};
+use hydra_batch::explore::{characterise, connect, Connection, Method, SaddlePoint, StringAttempt};
 use hydra_batch::model::{HertzDisks, Landscape};
 use hydra_batch::numerics::jamming;
 use hydra_batch::numerics::linalg::spectrum;
@@ -60,19 +60,9 @@ fn main() -> anyhow::Result<()> {
             if away < 0.0 {
                 mode.iter_mut().for_each(|v| *v = -*v);
             }
-            let attempt = StringAttempt {
-                string: 0,
-                seed: 0,
-                kick_disk: 0,
-                kick_theta: 0.0,
-                outcome: Outcome::Saddle,
-                iterations: 0,
-                force_evals: 0,
-                hessian_evals: 0,
-                truncations: 0,
-                seconds: 0.0,
-                index_reference: None,
-                saddle: Some(SaddlePoint {
+            let attempt = StringAttempt::of_saddle(
+                0,
+                SaddlePoint {
                     coords: saddle.clone(),
                     energy: disks.energy(saddle),
                     max_force: 0.0,
@@ -80,10 +70,8 @@ fn main() -> anyhow::Result<()> {
                     lowest_eigenvalues: s.values.iter().take(4).cloned().collect(),
                     rattlers: jamming::rattlers(&disks, saddle).0,
                     unstable_mode: mode,
-                }),
-                images: None,
-                near_side: None,
-            };
+                },
+            );
             (characterise(&disks, from), attempt)
         })
         .collect();

@@ -254,6 +254,27 @@ pub struct NearSide {
 }
 
 impl StringAttempt {
+    /// String `string`'s attempt that reached `saddle`, with no kick or cost recorded: a stored
+    /// saddle replayed through [`connect`] (whose fast-mode descents read only the saddle).
+    pub fn of_saddle(string: u64, saddle: SaddlePoint) -> Self {
+        StringAttempt {
+            string,
+            seed: 0,
+            kick_disk: 0,
+            kick_theta: 0.0,
+            outcome: Outcome::Saddle,
+            iterations: 0,
+            force_evals: 0,
+            hessian_evals: 0,
+            truncations: 0,
+            seconds: 0.0,
+            index_reference: None,
+            saddle: Some(saddle),
+            images: None,
+            near_side: None,
+        }
+    }
+
     /// Drop the path unless the outcome is a saddle: only a saddle's path is read again (by
     /// [`connect`]: the paper's descent starts from it), and a batch that keeps every attempt
     /// until its minimum is committed would otherwise hold strings x images x coordinates.

@@ -720,32 +720,23 @@ mod tests {
             converged: false,
         };
         StringAttempt {
-            string,
-            seed: 0,
-            kick_disk: 0,
-            kick_theta: 0.0,
-            outcome: Outcome::Saddle,
-            iterations: 0,
-            force_evals: 0,
-            hessian_evals: 0,
-            truncations: 0,
-            seconds: 0.0,
-            index_reference: None,
-            saddle: Some(SaddlePoint {
-                coords: coords.clone(),
-                energy: 0.0,
-                max_force: 0.0,
-                index: 1,
-                lowest_eigenvalues: vec![-1.0],
-                rattlers: vec![false; n / 2],
-                unstable_mode: vec![0.0; n],
-            }),
-            images: None,
             near_side: Some(NearSide {
                 mode: vec![0.0; n],
                 descent,
-                path: vec![coords],
+                path: vec![coords.clone()],
             }),
+            ..StringAttempt::of_saddle(
+                string,
+                SaddlePoint {
+                    coords,
+                    energy: 0.0,
+                    max_force: 0.0,
+                    index: 1,
+                    lowest_eigenvalues: vec![-1.0],
+                    rattlers: vec![false; n / 2],
+                    unstable_mode: vec![0.0; n],
+                },
+            )
         }
     }
 
