@@ -532,9 +532,8 @@ pub fn run_string(
                 );
                 let index = count_negative(&s.values, p.negative_tol);
                 let mode = lowest_mode_along(&s, &tau);
-                // The check's descent is this saddle's near side if it left along the same mode
-                // (the string's final tangent orients it as the check's did).
-                attempt.near_side = near.filter(|n| n.mode == mode);
+                // (`connect` takes it only if it left along this mode.)
+                attempt.near_side = near;
                 attempt.saddle = Some(SaddlePoint {
                     coords: refined.x,
                     energy: refined.energy,
@@ -908,10 +907,11 @@ pub fn connect(
     };
     let spacing = 0.2 * d.push.max(1e-3);
     let start_disks: Vec<usize> = start.jamming.non_rattlers();
-    // The hand-off's check may have followed this near side home already: the same descent
-    // (its early exit below the start's energy did not fire), with its cost in the string's.
-    let (near_min, mut near_path, near_home, counted) = match &attempt.near_side {
-        Some(n) if n.mode == saddle.unstable_mode => (n.descent.clone(), n.path.clone(), true, false),
+    // The near side's cost, where it ended unless back at the start, and its samples. The
+    // hand-off's check may have followed it home already: the same descent (its early exit below
+    // the start's energy did not fire), with its cost in the string's.
+    let (cost, near_end, mut near_path) = match &attempt.near_side {
+        Some(n) if n.mode == saddle.unstable_mode => ((0, 0, 0), None, n.path.clone()),
         _ => {
             let (m, path, home, _) = near_side(
                 disks,
@@ -922,18 +922,19 @@ pub fn connect(
                 p,
                 false,
             );
-            (m, path, home, true)
+            (
+                (m.iterations, m.force_evals, m.hessian_evals),
+                (!home).then_some(m.x),
+                path,
+            )
         }
     };
+    let near_home = near_end.is_none();
     if near_home {
         // Arrived within the identity tolerance of the start: the path begins at the start itself.
         near_path.push(start.coords.clone());
     }
-    let (mut iterations, mut force_evals, mut hessian_evals) = if counted {
-        (near_min.iterations, near_min.force_evals, near_min.hessian_evals)
-    } else {
-        (0, 0, 0)
-    };
+    let (mut iterations, mut force_evals, mut hessian_evals) = cost;
     let mut cuts = 0;
     let (far_x, far_converged, mut path, mut energies) = match p.method {
         Method::Fast => {
@@ -996,11 +997,7 @@ pub fn connect(
         path = pick_by_arc_length(&path, d.images);
         energies = path.iter().map(|x| disks.energy(x)).collect();
     }
-    let near = if near_home {
-        start.clone()
-    } else {
-        characterise(disks, &near_min.x)
-    };
+    let near = near_end.map_or_else(|| start.clone(), |x| characterise(disks, &x));
     let far = characterise(disks, &far_x);
     let finite = |m: &MinimumState| m.energy.is_finite() && m.coords.iter().all(|v| v.is_finite());
     // A saddle where a contact just touches can have no downhill side at all: a descent that ends

@@ -546,15 +546,15 @@ impl Store {
             path: self.path.clone(),
             message,
         };
+        use rusqlite::types::Value;
         // Read as any value: a `resolved` that is not text (a blob written by hand) is a bad job,
         // not an SQLite failure.
-        let value: rusqlite::types::Value = self
+        let value: Value = self
             .conn
             .query_row("SELECT resolved FROM job WHERE id = 1", [], |r| r.get(0))
             .optional()
             .map_err(self.err())?
             .ok_or_else(|| bad("the store has no job".into()))?;
-        use rusqlite::types::Value;
         let text = match value {
             Value::Text(text) => text,
             Value::Null => return Err(bad("the stored job is NULL".into())),
