@@ -106,6 +106,15 @@ pub fn characterise(disks: &HertzDisks, x: &[f64]) -> MinimumState {
     }
 }
 
+/// [`characterise`] and what it evaluated: `(force evaluations, Hessians)`, one energy and
+/// gradient, and the Hessian of the non-rattlers unless there are none or a coordinate is not
+/// finite.
+fn characterise_counted(disks: &HertzDisks, x: &[f64]) -> (MinimumState, (u64, u64)) {
+    let m = characterise(disks, x);
+    let hessians = m.coords.iter().all(|v| v.is_finite()) && m.jamming.rattlers.iter().any(|&r| !r);
+    (m, (1, u64::from(hessians)))
+}
+
 /// A uniformly random configuration: every centre uniform in the box (paper section 2).
 pub fn random_configuration(disks: &HertzDisks, seed: u64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(mix(seed));
@@ -478,7 +487,7 @@ pub fn run_string(
         outcome: Outcome::NotConverged,
         iterations: run.iterations + cost.0,
         force_evals: run.force_evals + cost.1,
-        hessian_evals: cost.2,
+        hessian_evals: run.hessian_evals + cost.2,
         truncations: run.truncations,
         seconds: 0.0,
         index_reference: None,
@@ -632,8 +641,9 @@ pub struct Connection {
     /// Images from the starting minimum over the saddle to the far minimum.
     pub path: Vec<Vec<f64>>,
     pub path_energies: Vec<f64>,
-    /// The cost of both descents, except a near side taken from the hand-off's check
-    /// ([`StringAttempt::near_side`]), whose cost is the string's.
+    /// What `connect` evaluated: both descents from the points it tried off the saddle, the
+    /// energies along `path` and the characterisation of its two ends; except a near side taken
+    /// from the hand-off's check ([`StringAttempt::near_side`]), whose cost is the string's.
     pub iterations: u64,
     pub force_evals: u64,
     /// Hessians of both descents: ROS2's factorisations and the Newton polishes
@@ -737,7 +747,8 @@ fn descend(
                             energy,
                             max_force: max_abs(&g),
                             iterations: steps,
-                            force_evals: steps + 2,
+                            // (One evaluation before each of the steps, and this one.)
+                            force_evals: steps + 1,
                             hessian_evals: 0,
                             converged: false,
                         };
@@ -815,21 +826,34 @@ fn descend(
 /// tiny, and far from it the landscape is not quadratic), ten times larger pushes up to 0.01 are
 /// tried, then halvings from `push`; a saddle on a contact that just touches can have no downhill
 /// point along the mode on one side (the energy grows as push^(9/4) there), and then the point
-/// is as close to it as tried.
-fn off_saddle(disks: &HertzDisks, x: &[f64], energy: f64, v: &[f64], sign: f64, push: f64) -> Vec<f64> {
+/// is as close to it as tried. Also the number of energies evaluated.
+fn off_saddle(
+    disks: &HertzDisks,
+    x: &[f64],
+    energy: f64,
+    v: &[f64],
+    sign: f64,
+    push: f64,
+) -> (Vec<f64>, u64) {
     let at = |push: f64| -> Vec<f64> { x.iter().zip(v).map(|(x, v)| x + sign * push * v).collect() };
     let larger = std::iter::successors(Some(push), |p| (p * 10.0 <= 0.010_000_1).then_some(p * 10.0));
     let smaller = std::iter::successors(Some(push * 0.5), |p| (*p > 1e-8).then_some(p * 0.5));
-    larger
+    let mut evals = 0;
+    let point = larger
         .chain(smaller)
         .map(at)
-        .find(|x| disks.energy(x) < energy)
-        .unwrap_or_else(|| at(1e-8))
+        .find(|x| {
+            evals += 1;
+            disks.energy(x) < energy
+        })
+        .unwrap_or_else(|| at(1e-8));
+    (point, evals)
 }
 
 /// The descent from the near side of a saddle (`x - push v`, `v` its unstable mode oriented away
 /// from the start), sampled along the way, whether it came back to `start`, and the energies the
-/// `below_ends` test evaluated (not in the descent's `force_evals`). It only has to
+/// `below_ends` test evaluated (not in the descent's `force_evals`, which counts those of the
+/// points tried off the saddle). It only has to
 /// show that: it stops as soon as every non-rattler of the start is within the identity
 /// tolerance of its place there, and with `below_ends` (the hand-off's check, which needs no
 /// minimum) as soon as it is elsewhere with an energy below the start's, which a flow to the
@@ -865,13 +889,9 @@ fn near_side(
         gone
     };
     let spacing = 0.2 * d.push.max(1e-3);
-    let (m, path, there) = descend(
-        disks,
-        &off_saddle(disks, x, energy, v, -1.0, d.push),
-        d,
-        spacing,
-        &home,
-    );
+    let (x0, pushes) = off_saddle(disks, x, energy, v, -1.0, d.push);
+    let (mut m, path, there) = descend(disks, &x0, d, spacing, &home);
+    m.force_evals += pushes;
     (m, path, there && !below.get(), energies.get())
 }
 
@@ -938,9 +958,10 @@ pub fn connect(
     let mut cuts = 0;
     let (far_x, far_converged, mut path, mut energies) = match p.method {
         Method::Fast => {
-            let (far_min, far_path, _) = descend(disks, &shift(1.0), d, spacing, &|_| false);
+            let (x0, pushes) = shift(1.0);
+            let (far_min, far_path, _) = descend(disks, &x0, d, spacing, &|_| false);
             iterations += far_min.iterations;
-            force_evals += far_min.force_evals;
+            force_evals += far_min.force_evals + pushes;
             hessian_evals += far_min.hessian_evals;
             let mut path: Vec<Vec<f64>> = near_path.into_iter().rev().collect();
             path.push(saddle.coords.clone());
@@ -996,9 +1017,13 @@ pub fn connect(
         // interpolation between the flow's steps would cut corners of a curved valley.
         path = pick_by_arc_length(&path, d.images);
         energies = path.iter().map(|x| disks.energy(x)).collect();
+        force_evals += path.len() as u64;
     }
-    let near = near_end.map_or_else(|| start.clone(), |x| characterise(disks, &x));
-    let far = characterise(disks, &far_x);
+    let (near, near_cost) =
+        near_end.map_or_else(|| (start.clone(), (0, 0)), |x| characterise_counted(disks, &x));
+    let (far, far_cost) = characterise_counted(disks, &far_x);
+    force_evals += near_cost.0 + far_cost.0;
+    hessian_evals += near_cost.1 + far_cost.1;
     let finite = |m: &MinimumState| m.energy.is_finite() && m.coords.iter().all(|v| v.is_finite());
     // A saddle where a contact just touches can have no downhill side at all: a descent that ends
     // no lower than the saddle found no minimum beyond it.

@@ -724,10 +724,14 @@ impl Landscape for HertzDisks {
     }
 
     fn energy(&self, x: &[f64]) -> f64 {
+        #[cfg(feature = "count-evals")]
+        super::tally::force();
         self.energy_with(Kernel::preferred(), x).0
     }
 
     fn energy_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+        #[cfg(feature = "count-evals")]
+        super::tally::force();
         self.energy_gradient_with(Kernel::preferred(), x, grad).0
     }
 
@@ -737,6 +741,8 @@ impl Landscape for HertzDisks {
         #[cfg(target_arch = "x86_64")]
         if Kernel::preferred() == Kernel::Avx2 {
             if let Some(e) = simd::evaluate_listed(self, x, grad, list) {
+                #[cfg(feature = "count-evals")]
+                super::tally::force();
                 return e;
             }
         }
@@ -748,6 +754,8 @@ impl Landscape for HertzDisks {
     /// Pair blocks `+-(k_n u u^T - (f/r)(I - u u^T))` with `k_n = (5/4) kappa delta^(1/4)` and
     /// `f = kappa delta^(5/4)`; each wall contact adds `kappa` on its diagonal entry.
     fn hessian(&self, x: &[f64]) -> DMatrix<f64> {
+        #[cfg(feature = "count-evals")]
+        super::tally::hessian();
         let d = self.dim();
         let mut h = DMatrix::zeros(d, d);
         let k = self.kappa;

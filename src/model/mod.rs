@@ -6,6 +6,8 @@
 
 mod hertz;
 mod muller_brown;
+#[cfg(feature = "count-evals")]
+pub mod tally;
 
 pub use hertz::{
     Contacts, HertzDisks, Kernel, PairList, SystemError, Wall, MAX_DISKS, PAPER_LARGE_RADIUS,

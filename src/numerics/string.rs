@@ -388,6 +388,8 @@ pub struct StringRun {
     pub stop: StringStop,
     pub iterations: u64,
     pub force_evals: u64,
+    /// The start's Hessian, for the stability limit of the step (`ClimbParams::stability`).
+    pub hessian_evals: u64,
     /// Times the string was cut at a decrease of the energy.
     pub truncations: u64,
     pub images: Images,
@@ -419,6 +421,7 @@ pub fn climb<L: Landscape + ?Sized>(
         || {
             let ns = p.images;
             let dim = start.len();
+            let hessian_evals = u64::from(p.stability.is_some());
             let mut dt_max = match p.stability {
                 Some(c) => {
                     let lambda = largest_eigenvalue(&l.hessian(start), 50);
@@ -450,6 +453,7 @@ pub fn climb<L: Landscape + ?Sized>(
                         stop: $stop,
                         iterations,
                         force_evals,
+                        hessian_evals,
                         truncations,
                         images,
                         energies,
@@ -582,6 +586,7 @@ pub fn relax<L: Landscape + ?Sized>(
                 stop: StringStop::NonFinite,
                 iterations,
                 force_evals,
+                hessian_evals: 0,
                 truncations: 0,
                 images,
                 energies,
@@ -592,6 +597,7 @@ pub fn relax<L: Landscape + ?Sized>(
                 stop: StringStop::NotConverged,
                 iterations,
                 force_evals,
+                hessian_evals: 0,
                 truncations: 0,
                 images,
                 energies,
@@ -614,6 +620,7 @@ pub fn relax<L: Landscape + ?Sized>(
                 stop: StringStop::Converged,
                 iterations,
                 force_evals,
+                hessian_evals: 0,
                 truncations: 0,
                 images,
                 energies,
@@ -833,6 +840,7 @@ mod tests {
         ) -> StringRun {
             let ns = p.images;
             let dim = start.len();
+            let hessian_evals = u64::from(p.stability.is_some());
             let mut dt_max = match p.stability {
                 Some(c) => {
                     let lambda = largest_eigenvalue(&l.hessian(start), 50);
@@ -864,6 +872,7 @@ mod tests {
                     stop,
                     iterations,
                     force_evals,
+                    hessian_evals,
                     truncations,
                     images,
                     energies,
@@ -1056,8 +1065,18 @@ mod tests {
             let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
             assert_eq!(new.stop, old.stop, "case {case}");
             assert_eq!(
-                (new.iterations, new.force_evals, new.truncations),
-                (old.iterations, old.force_evals, old.truncations),
+                (
+                    new.iterations,
+                    new.force_evals,
+                    new.hessian_evals,
+                    new.truncations
+                ),
+                (
+                    old.iterations,
+                    old.force_evals,
+                    old.hessian_evals,
+                    old.truncations
+                ),
                 "case {case}"
             );
             assert_eq!(bits(&new.images.data), bits(&old.images.data), "case {case}");
