@@ -1,5 +1,5 @@
 //! The explorer's cost columns against the landscape's own count (the `count-evals` feature:
-//! `cargo test --release --features count-evals --test counting`). Every force evaluation and
+//! `cargo test --features count-evals --test counting`). Every force evaluation and
 //! Hessian that `run_string`, `connect` and `find_minimum` make must be in the counts they report,
 //! and nothing else: those counts are `string_attempts.force_evals` and `hessian_evals`, the
 //! edges' descent costs, and the benchmarks' "evaluations per verified saddle".
@@ -56,16 +56,7 @@ fn fast_strings_and_their_descents_report_what_they_evaluate() {
     let mut outcomes = std::collections::BTreeSet::new();
     for (a, t) in &attempts {
         outcomes.insert(a.outcome.as_str());
-        if reported(a) != *t {
-            eprintln!(
-                "MISMATCH string {} ({}) {:?} {:?} near {}",
-                a.string,
-                a.outcome.as_str(),
-                reported(a),
-                t,
-                a.near_side.is_some()
-            );
-        }
+        assert_eq!(reported(a), *t, "string {} ({})", a.string, a.outcome.as_str());
     }
     let saddles: Vec<&StringAttempt> = attempts
         .iter()
@@ -107,6 +98,26 @@ fn fast_strings_and_their_descents_report_what_they_evaluate() {
         }
     }
     eprintln!("{connected} connections, {near_elsewhere} near sides elsewhere");
+}
+
+/// Fast mode's climb without the hand-off: the strings that converge take the index test at the
+/// climbing image and `refine_saddle` from it, a path the hand-off otherwise pre-empts.
+#[test]
+fn fast_strings_without_the_hand_off_report_what_they_evaluate() {
+    let (disks, start) = start();
+    let mut p = SearchParams::fast();
+    p.hand_off = None;
+    p.climb.max_iter = 3000;
+    let attempts = strings(&disks, &start, &p, 6);
+    assert!(
+        attempts
+            .iter()
+            .any(|(a, _)| a.outcome == Outcome::Saddle && a.index_reference.is_some()),
+        "no string converged to a saddle"
+    );
+    for (a, t) in &attempts {
+        assert_eq!(reported(a), *t, "string {} ({})", a.string, a.outcome.as_str());
+    }
 }
 
 #[test]

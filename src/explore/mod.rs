@@ -96,23 +96,22 @@ impl MinimumState {
 
 /// Energy, max force and jamming analysis of a configuration.
 pub fn characterise(disks: &HertzDisks, x: &[f64]) -> MinimumState {
-    let mut g = vec![0.0; x.len()];
-    let energy = disks.energy_gradient(x, &mut g);
-    MinimumState {
-        coords: x.to_vec(),
-        energy,
-        max_force: max_abs(&g),
-        jamming: jamming::analyse(disks, x),
-    }
+    characterise_counted(disks, x).0
 }
 
 /// [`characterise`] and what it evaluated: `(force evaluations, Hessians)`, one energy and
-/// gradient, and the Hessian of the non-rattlers unless there are none or a coordinate is not
-/// finite.
+/// gradient and [`jamming::analyse_counted`]'s Hessians.
 fn characterise_counted(disks: &HertzDisks, x: &[f64]) -> (MinimumState, (u64, u64)) {
-    let m = characterise(disks, x);
-    let hessians = m.coords.iter().all(|v| v.is_finite()) && m.jamming.rattlers.iter().any(|&r| !r);
-    (m, (1, u64::from(hessians)))
+    let mut g = vec![0.0; x.len()];
+    let energy = disks.energy_gradient(x, &mut g);
+    let (jamming, hessians) = jamming::analyse_counted(disks, x);
+    let m = MinimumState {
+        coords: x.to_vec(),
+        energy,
+        max_force: max_abs(&g),
+        jamming,
+    };
+    (m, (1, hessians))
 }
 
 /// A uniformly random configuration: every centre uniform in the box (paper section 2).
@@ -641,13 +640,16 @@ pub struct Connection {
     /// Images from the starting minimum over the saddle to the far minimum.
     pub path: Vec<Vec<f64>>,
     pub path_energies: Vec<f64>,
-    /// What `connect` evaluated: both descents from the points it tried off the saddle, the
-    /// energies along `path` and the characterisation of its two ends; except a near side taken
-    /// from the hand-off's check ([`StringAttempt::near_side`]), whose cost is the string's.
+    /// The descents' steps (`edges.descent_iterations`).
     pub iterations: u64,
+    /// What `connect` evaluated (`edges.descent_force_evals`): both descents from the points it
+    /// tried off the saddle, the energies along `path` and the characterisation of the ends it
+    /// found; except a near side taken from the hand-off's check ([`StringAttempt::near_side`]),
+    /// whose cost is the string's. (A `connect` that returns `None` has spent its evaluations
+    /// too, and they are in no column.)
     pub force_evals: u64,
-    /// Hessians of both descents: ROS2's factorisations and the Newton polishes
-    /// (`edges.descent_hessian_evals`).
+    /// Hessians of the same (`edges.descent_hessian_evals`): ROS2's factorisations, the Newton
+    /// polishes and those of the ends' characterisation.
     pub hessian_evals: u64,
     pub seconds: f64,
 }
@@ -926,7 +928,6 @@ pub fn connect(
         )
     };
     let spacing = 0.2 * d.push.max(1e-3);
-    let start_disks: Vec<usize> = start.jamming.non_rattlers();
     // The near side's cost, where it ended unless back at the start, and its samples. The
     // hand-off's check may have followed it home already: the same descent (its early exit below
     // the start's energy did not fire), with its cost in the string's.
@@ -1042,7 +1043,8 @@ pub fn connect(
         );
         return None;
     }
-    let near_is_start = (near_home && !start_disks.is_empty())
+    // (A start without non-rattlers is home to every descent: only the identity rule decides.)
+    let near_is_start = (near_home && start.jamming.rattlers.iter().any(|&r| !r))
         || p.identity.same(
             disks,
             &near.coords,

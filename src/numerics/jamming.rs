@@ -125,9 +125,15 @@ fn rattlers_and_counts(disks: &HertzDisks, x: &[f64]) -> (Vec<bool>, Vec<usize>,
 /// A state with a non-finite coordinate is labelled unstable (its eigenvalues are NaN): it is no
 /// minimum, and never explored.
 pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
+    analyse_counted(disks, x).0
+}
+
+/// [`analyse`] and the Hessians it took: one, of the non-rattlers, unless there are none or a
+/// coordinate is not finite.
+pub fn analyse_counted(disks: &HertzDisks, x: &[f64]) -> (Jamming, u64) {
     let (rattlers, contacts, pair_contacts, wall_contacts) = rattlers_and_counts(disks, x);
     if x.iter().any(|v| !v.is_finite()) {
-        return Jamming {
+        let j = Jamming {
             rattlers,
             contacts,
             pair_contacts,
@@ -135,10 +141,11 @@ pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
             label: Label::Unstable,
             eigenvalues: vec![f64::NAN],
         };
+        return (j, 0);
     }
     let keep: Vec<usize> = (0..disks.n()).filter(|&i| !rattlers[i]).collect();
     if keep.is_empty() {
-        return Jamming {
+        let j = Jamming {
             rattlers,
             contacts,
             pair_contacts,
@@ -146,6 +153,7 @@ pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
             label: Label::Floppy,
             eigenvalues: Vec::new(),
         };
+        return (j, 0);
     }
     let sub = disks.subsystem(&keep);
     let xs: Vec<f64> = keep.iter().flat_map(|&i| [x[2 * i], x[2 * i + 1]]).collect();
@@ -155,12 +163,13 @@ pub fn analyse(disks: &HertzDisks, x: &[f64]) -> Jamming {
     } else {
         Label::Unstable
     };
-    Jamming {
+    let j = Jamming {
         rattlers,
         contacts,
         pair_contacts,
         wall_contacts,
         label,
         eigenvalues,
-    }
+    };
+    (j, 1)
 }

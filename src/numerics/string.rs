@@ -1065,18 +1065,8 @@ mod tests {
             let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
             assert_eq!(new.stop, old.stop, "case {case}");
             assert_eq!(
-                (
-                    new.iterations,
-                    new.force_evals,
-                    new.hessian_evals,
-                    new.truncations
-                ),
-                (
-                    old.iterations,
-                    old.force_evals,
-                    old.hessian_evals,
-                    old.truncations
-                ),
+                (new.iterations, new.force_evals, new.truncations),
+                (old.iterations, old.force_evals, old.truncations),
                 "case {case}"
             );
             assert_eq!(bits(&new.images.data), bits(&old.images.data), "case {case}");
