@@ -6,7 +6,8 @@
 #![cfg(feature = "count-evals")]
 
 use hydra_batch::explore::{
-    connect, find_minimum, run_string, Method, MinimumState, Outcome, SearchParams, StringAttempt, StringSlot,
+    connect, find_minimum, run_string, Connection, Method, MinimumState, Outcome, SearchParams,
+    StringAttempt, StringSlot,
 };
 use hydra_batch::model::tally::{self, Tally};
 use hydra_batch::model::HertzDisks;
@@ -48,6 +49,13 @@ fn reported(a: &StringAttempt) -> Tally {
     }
 }
 
+fn connection_cost(c: &Connection) -> Tally {
+    Tally {
+        force_evals: c.force_evals,
+        hessian_evals: c.hessian_evals,
+    }
+}
+
 #[test]
 fn fast_strings_and_their_descents_report_what_they_evaluate() {
     let (disks, start) = start();
@@ -85,10 +93,7 @@ fn fast_strings_and_their_descents_report_what_they_evaluate() {
             connected += 1;
             near_elsewhere += usize::from(!c.near_is_start);
             assert_eq!(
-                Tally {
-                    force_evals: c.force_evals,
-                    hessian_evals: c.hessian_evals
-                },
+                connection_cost(&c),
                 t,
                 "string {}, near side kept: {}, {:?}",
                 a.string,
@@ -133,15 +138,7 @@ fn paper_strings_and_their_descents_report_what_they_evaluate() {
         if a.outcome == Outcome::Saddle {
             saddles += 1;
             let (c, t) = counted(|| connect(&disks, &start, &a, &p).expect("connects"));
-            assert_eq!(
-                Tally {
-                    force_evals: c.force_evals,
-                    hessian_evals: c.hessian_evals
-                },
-                t,
-                "string {}",
-                a.string
-            );
+            assert_eq!(connection_cost(&c), t, "string {}", a.string);
         }
     }
     assert!(saddles >= 1, "no paper string reached a saddle");

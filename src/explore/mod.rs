@@ -383,11 +383,11 @@ pub fn run_string(
     let (kick_disk, kick_theta, end) = kick(disks, start, p, slot);
     // Cost of the refinements tried during the climb, and the one that succeeded.
     let mut cost = (0u64, 0u64, 0u64);
-    let mut handed: Option<Minimized> = None;
-    // Saddles a hand-off refined but `hand_off.near_side` refused; for the one it accepted, the
-    // spectrum at it and the near side's descent.
+    // The saddle handed off to, with the spectrum at it and the near side's descent when
+    // `hand_off.near_side` checked it.
+    let mut handed: Option<(Minimized, Option<(Spectrum, NearSide)>)> = None;
+    // Saddles a hand-off refined but `hand_off.near_side` refused.
     let mut refused: Vec<Vec<f64>> = Vec::new();
-    let mut checked: Option<(Spectrum, NearSide)> = None;
     let run = {
         let mut threshold = p.hand_off.map_or(0.0, |h| h.max_force);
         // Back-off: tests skipped before the next one, and the current interval (in tests).
@@ -428,6 +428,7 @@ pub fn run_string(
             cost.2 += refined.hessian_evals;
             let moved = Identity::max_displacement2(&refined.x, x);
             if refined.converged && moved < h.max_move * h.max_move && in_box(disks)(&refined.x) {
+                let mut checked = None;
                 if h.near_side {
                     let again = refused
                         .iter()
@@ -452,7 +453,7 @@ pub fn run_string(
                         return false;
                     }
                 }
-                handed = Some(refined);
+                handed = Some((refined, checked));
                 true
             } else {
                 // Not yet in the refinement's reach: climb on and try again closer in.
@@ -504,7 +505,7 @@ pub fn run_string(
             let tau = run.images.end_tangent();
             // An accepted check left the spectrum at the refined saddle (its Hessian counted there).
             let (refined, checked) = match handed {
-                Some(r) => (r, checked),
+                Some(handed) => handed,
                 None => {
                     let ev = eigenvalues(disks.hessian(&climbing));
                     attempt.index_reference = Some(count_negative(&ev, p.reference_negative_tol));

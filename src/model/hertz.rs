@@ -741,6 +741,7 @@ impl Landscape for HertzDisks {
         #[cfg(target_arch = "x86_64")]
         if Kernel::preferred() == Kernel::Avx2 {
             if let Some(e) = simd::evaluate_listed(self, x, grad, list) {
+                // (The fallback below is counted by `energy_gradient`.)
                 #[cfg(feature = "count-evals")]
                 super::tally::force();
                 return e;

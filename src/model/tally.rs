@@ -36,17 +36,19 @@ pub fn read() -> Tally {
 }
 
 pub(super) fn force() {
-    COUNTS.with(|c| {
-        let mut t = c.get();
-        t.force_evals += 1;
-        c.set(t);
-    });
+    add(1, 0);
 }
 
 pub(super) fn hessian() {
+    add(0, 1);
+}
+
+fn add(force_evals: u64, hessian_evals: u64) {
     COUNTS.with(|c| {
-        let mut t = c.get();
-        t.hessian_evals += 1;
-        c.set(t);
+        let t = c.get();
+        c.set(Tally {
+            force_evals: t.force_evals + force_evals,
+            hessian_evals: t.hessian_evals + hessian_evals,
+        });
     });
 }
